@@ -1,0 +1,86 @@
+"""The one scene type of the embedded simulator, for procedural houses and loaded scans alike.
+
+World frame z up, metres. Every triangle carries an instance id; instance 0 is "unknown" (geometry
+without semantics). Structural parts of procedural houses (floor, walls, ceiling) are instances too,
+with categories "floor", "wall", "ceiling", "door_frame".
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+STRUCTURE_CATEGORIES: frozenset[str] = frozenset({"floor", "wall", "ceiling", "door_frame", "unknown"})
+
+
+@dataclass
+class Instance:
+    """One object (or structural element) of a scene."""
+
+    id: int
+    #: category as named by the source (procedural name, or the raw HM3D label)
+    category: str
+    #: one of GOAL_CATEGORIES if the category maps to a goal category, else None
+    goal_category: str | None
+    room: str | None
+    bbox_min: tuple[float, float, float]
+    bbox_max: tuple[float, float, float]
+    color: tuple[int, int, int]
+
+    @property
+    def centre(self) -> tuple[float, float, float]:
+        lo, hi = np.asarray(self.bbox_min), np.asarray(self.bbox_max)
+        c = (lo + hi) / 2.0
+        return (float(c[0]), float(c[1]), float(c[2]))
+
+
+@dataclass
+class Room:
+    """A room of a procedural house: type, axis-aligned rectangle (x0, y0, x1, y1) on the floor."""
+
+    name: str
+    kind: str
+    rect: tuple[float, float, float, float]
+
+
+@dataclass
+class Scene:
+    """A triangle mesh with per-triangle instance ids and colours, plus the instance table."""
+
+    scene_id: str
+    vertices: NDArray[np.float32]  # (V, 3)
+    faces: NDArray[np.int32]  # (F, 3)
+    face_instance: NDArray[np.int32]  # (F,)
+    face_color: NDArray[np.uint8]  # (F, 3)
+    instances: dict[int, Instance]
+    floor_z: float
+    rooms: list[Room] = field(default_factory=list)
+
+    @property
+    def bounds(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(min xyz, max xyz) of the mesh."""
+        v = self.vertices.astype(np.float64)
+        return v.min(axis=0), v.max(axis=0)
+
+    def instances_of(self, goal_category: str) -> list[Instance]:
+        return [i for i in self.instances.values() if i.goal_category == goal_category]
+
+    @property
+    def goal_categories_present(self) -> list[str]:
+        return sorted({i.goal_category for i in self.instances.values() if i.goal_category})
+
+    def validate(self, source: str) -> None:
+        """Raise InputError (naming ``source``) when arrays are inconsistent."""
+        from conav.core.errors import InputError
+
+        nf = len(self.faces)
+        if self.vertices.ndim != 2 or self.vertices.shape[1] != 3 or len(self.vertices) == 0:
+            raise InputError(f"{source}: mesh has no vertices")
+        if nf == 0:
+            raise InputError(f"{source}: mesh has no triangles")
+        if len(self.face_instance) != nf or len(self.face_color) != nf:
+            raise InputError(f"{source}: per-triangle arrays do not match the triangle count")
+        if int(self.faces.max()) >= len(self.vertices) or int(self.faces.min()) < 0:
+            raise InputError(f"{source}: triangle indices out of range")
