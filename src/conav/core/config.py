@@ -91,6 +91,8 @@ class LocalPolicyConfig:
     stop_radius: float = 0.1
     #: stop cells are chosen no farther than this from the target object
     stop_max_distance: float = 1.0
+    #: camera pitch (degrees, negative = down) the robot settles at before it drives
+    cruise_pitch_deg: float = -30.0
 
 
 @dataclass

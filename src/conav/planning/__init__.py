@@ -1,0 +1,1 @@
+"""conav.planning."""

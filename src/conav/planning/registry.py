@@ -1,0 +1,34 @@
+"""Global planners by name. A factory takes the whole TeamConfig and returns a GlobalPlanner."""
+
+from __future__ import annotations
+
+import importlib
+
+from conav.core.config import TeamConfig
+from conav.core.interfaces import GlobalPlanner
+from conav.core.registry import Registry
+
+PLANNERS: Registry[GlobalPlanner] = Registry("planner")
+
+#: modules whose import registers planners; optional ones may fail to import (missing extras)
+_PLANNER_MODULES = ("conav.planning.classical", "conav.planning.semantic", "conav.planning.vlm.planner")
+
+
+def load_planners() -> None:
+    for module in _PLANNER_MODULES:
+        try:
+            importlib.import_module(module)
+        except ModuleNotFoundError as exc:
+            if exc.name is None or not exc.name.startswith("conav"):
+                continue
+            raise
+
+
+def make_planner(config: TeamConfig) -> GlobalPlanner:
+    load_planners()
+    return PLANNERS.get(config.planner.name)(config)
+
+
+def planner_names() -> list[str]:
+    load_planners()
+    return PLANNERS.names()
