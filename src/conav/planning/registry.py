@@ -19,7 +19,8 @@ def load_planners() -> None:
         try:
             importlib.import_module(module)
         except ModuleNotFoundError as exc:
-            if exc.name is None or not exc.name.startswith("conav"):
+            # a missing optional extra (torch, ...) only hides the planners that need it
+            if exc.name is not None and not exc.name.startswith("conav"):
                 continue
             raise
 
