@@ -1,0 +1,236 @@
+"""Shared grid geometry of the planners: obstacle inflation, traversibility, geodesic distance fields.
+
+Distance fields come from scikit-fmm (fast marching) on a masked array, computed only on a crop of the
+map (the known bounding box plus a margin, always containing the source) so that their cost follows the
+explored area, not the 24 m map. Cells outside the crop or not connected to the source are ``inf``.
+"""
+
+from __future__ import annotations
+
+import math
+import zlib
+from collections import OrderedDict
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import skfmm
+from numpy.typing import ArrayLike, NDArray
+
+from conav.core.interfaces import MapSnapshot
+
+#: (row0, row1, col0, col1), inclusive-exclusive
+Box = tuple[int, int, int, int]
+
+#: margin (cells) around the known bounding box in which unknown space is planned through (1.5 m at 5 cm)
+DEFAULT_MARGIN_CELLS = 30
+
+
+def radius_cells(radius_m: float, resolution: float) -> int:
+    """Whole cells covering ``radius_m`` (a radius exactly on a cell boundary does not round up)."""
+    return max(0, int(math.ceil(radius_m / resolution - 1e-6)))
+
+
+def disk(radius: int) -> NDArray[np.uint8]:
+    """(2r+1)² kernel of the cells whose centres lie within ``radius`` cells of the centre."""
+    r = np.arange(-radius, radius + 1)
+    return ((r[:, None] ** 2 + r[None, :] ** 2) <= radius * radius + 1e-9).astype(np.uint8)
+
+
+def inflate(obstacle: NDArray[np.bool_], radius_cells: int) -> NDArray[np.bool_]:
+    """Dilate an obstacle grid by a disk of ``radius_cells`` cells."""
+    if radius_cells <= 0:
+        return obstacle.copy()
+    out = cv2.dilate(obstacle.view(np.uint8), disk(radius_cells))
+    return out.astype(bool)
+
+
+def traversible_grid(snapshot: MapSnapshot, inflation_radius: float) -> NDArray[np.bool_]:
+    """Cells a robot centre may occupy: everything but inflated obstacles.
+
+    Unknown space counts as traversible (optimistic planning): paths may lead through it, and they are
+    replanned when the robots see what is there.
+    """
+    r = radius_cells(inflation_radius, snapshot.geometry.resolution)
+    return ~inflate(snapshot.obstacle, r)
+
+
+def open_around(
+    traversible: NDArray[np.bool_],
+    obstacle: NDArray[np.bool_],
+    cell: tuple[int, int],
+    radius: int,
+) -> NDArray[np.bool_]:
+    """A copy of ``traversible`` with the cells within ``radius`` of ``cell`` opened, obstacles excepted.
+
+    A robot may stand inside an inflated obstacle (after a collision, or noisy odometry): without this its
+    own cell would be cut off and every goal unreachable. The cell itself is always opened.
+    """
+    out = traversible.copy()
+    rows, cols = out.shape
+    r, c = cell
+    if radius > 0:
+        r0, r1 = max(0, r - radius), min(rows, r + radius + 1)
+        c0, c1 = max(0, c - radius), min(cols, c + radius + 1)
+        k = disk(radius)[r0 - (r - radius) : r1 - (r - radius), c0 - (c - radius) : c1 - (c - radius)]
+        out[r0:r1, c0:c1] |= k.astype(bool) & ~obstacle[r0:r1, c0:c1]
+    if 0 <= r < rows and 0 <= c < cols:
+        out[r, c] = True
+    return out
+
+
+def crop_box(
+    shape: tuple[int, int],
+    known_bbox: Box | None,
+    margin: int = DEFAULT_MARGIN_CELLS,
+    include: Iterable[tuple[int, int]] = (),
+) -> Box:
+    """The known bounding box grown by ``margin`` cells and to hold ``include``, clipped to the grid."""
+    rows, cols = shape
+    pts = [(int(r), int(c)) for r, c in include]
+    if known_bbox is None and not pts:
+        return (0, rows, 0, cols)
+    if known_bbox is not None:
+        r0, r1, c0, c1 = known_bbox
+    else:
+        r0, r1, c0, c1 = pts[0][0], pts[0][0] + 1, pts[0][1], pts[0][1] + 1
+    for r, c in pts:
+        r0, r1, c0, c1 = min(r0, r), max(r1, r + 1), min(c0, c), max(c1, c + 1)
+    return (max(0, r0 - margin), min(rows, r1 + margin), max(0, c0 - margin), min(cols, c1 + margin))
+
+
+@dataclass
+class DistanceField:
+    """Geodesic distance (metres) from a source over a crop ``box`` of a grid of ``shape``."""
+
+    values: NDArray[np.float64]
+    box: Box
+    shape: tuple[int, int]
+
+    def at(self, rows: ArrayLike, cols: ArrayLike) -> NDArray[np.float64]:
+        """Distances at cells (any shape); ``inf`` outside the crop or the grid."""
+        r = np.asarray(rows, dtype=np.int64)
+        c = np.asarray(cols, dtype=np.int64)
+        r0, r1, c0, c1 = self.box
+        inside = (r >= r0) & (r < r1) & (c >= c0) & (c < c1)
+        out = np.full(np.broadcast(r, c).shape, np.inf)
+        rr, cc = np.broadcast_arrays(r, c)
+        out[inside] = self.values[rr[inside] - r0, cc[inside] - c0]
+        return out
+
+    def value(self, cell: tuple[int, int]) -> float:
+        return float(self.at(cell[0], cell[1]))
+
+    def full(self) -> NDArray[np.float64]:
+        out = np.full(self.shape, np.inf)
+        r0, r1, c0, c1 = self.box
+        out[r0:r1, c0:c1] = self.values
+        return out
+
+    def reachable(self) -> NDArray[np.bool_]:
+        """Full-grid mask of the cells with a finite distance."""
+        out = np.zeros(self.shape, dtype=bool)
+        r0, r1, c0, c1 = self.box
+        out[r0:r1, c0:c1] = np.isfinite(self.values)
+        return out
+
+
+def compute_field(
+    traversible: NDArray[np.bool_],
+    sources: ArrayLike,
+    resolution: float,
+    box: Box | None = None,
+    max_dist: float | None = None,
+) -> DistanceField:
+    """Distance field from one or more source cells ((row, col) or (N, 2)); sources count as traversible.
+
+    ``max_dist`` (metres) stops the march there (narrow band): farther cells are ``inf``. Sources outside
+    ``box`` are ignored; with none inside, every cell is ``inf``.
+    """
+    shape = (int(traversible.shape[0]), int(traversible.shape[1]))
+    src = np.asarray(sources, dtype=np.int64).reshape(-1, 2)
+    r0, r1, c0, c1 = box if box is not None else (0, shape[0], 0, shape[1])
+    inside = (src[:, 0] >= r0) & (src[:, 0] < r1) & (src[:, 1] >= c0) & (src[:, 1] < c1)
+    src = src[inside]
+    values = np.full((r1 - r0, c1 - c0), np.inf)
+    if len(src) == 0 or values.size == 0:
+        return DistanceField(values, (r0, r1, c0, c1), shape)
+    free = traversible[r0:r1, c0:c1].copy()
+    sr, sc = src[:, 0] - r0, src[:, 1] - c0
+    free[sr, sc] = True
+    phi = np.ones(free.shape)
+    phi[sr, sc] = 0.0
+    if free.all() and len(src) == free.size:
+        values[:] = 0.0
+        return DistanceField(values, (r0, r1, c0, c1), shape)
+    kwargs = {} if max_dist is None else {"narrow": float(max_dist)}
+    dist = skfmm.distance(np.ma.MaskedArray(phi, ~free), dx=resolution, order=1, **kwargs)
+    if np.ma.isMaskedArray(dist):
+        values = np.asarray(dist.filled(np.inf), dtype=np.float64)
+    else:
+        values = np.asarray(dist, dtype=np.float64)
+    values[~free] = np.inf
+    values[sr, sc] = 0.0
+    return DistanceField(values, (r0, r1, c0, c1), shape)
+
+
+def distance_from(
+    traversible: NDArray[np.bool_],
+    source_cell: tuple[int, int],
+    resolution: float,
+    crop: Box | None = None,
+    max_dist: float | None = None,
+) -> NDArray[np.float64]:
+    """Full-grid geodesic distances (metres) from ``source_cell``; ``inf`` outside ``crop``/unreachable."""
+    return compute_field(traversible, source_cell, resolution, crop, max_dist).full()
+
+
+def grid_digest(grid: NDArray[np.bool_], box: Box) -> int:
+    """Cheap content hash of a boolean grid inside ``box`` (to tell whether a map changed)."""
+    r0, r1, c0, c1 = box
+    part = np.ascontiguousarray(grid[r0:r1, c0:c1])
+    return zlib.crc32(np.packbits(part).tobytes()) ^ (part.shape[0] << 16) ^ part.shape[1]
+
+
+class FieldCache:
+    """Reuses distance fields while the traversible crop, the sources and the limits are unchanged."""
+
+    def __init__(self, capacity: int = 8) -> None:
+        self.capacity = capacity
+        self._items: OrderedDict[tuple[object, ...], DistanceField] = OrderedDict()
+        self.hits = 0
+        self.misses = 0
+
+    def get(
+        self,
+        traversible: NDArray[np.bool_],
+        sources: ArrayLike,
+        resolution: float,
+        box: Box | None = None,
+        max_dist: float | None = None,
+    ) -> DistanceField:
+        src = np.asarray(sources, dtype=np.int64).reshape(-1, 2)
+        full_box = box if box is not None else (0, traversible.shape[0], 0, traversible.shape[1])
+        key = (
+            src.tobytes(),
+            full_box,
+            max_dist,
+            resolution,
+            traversible.shape,
+            grid_digest(traversible, full_box),
+        )
+        field = self._items.get(key)
+        if field is not None:
+            self.hits += 1
+            self._items.move_to_end(key)
+            return field
+        self.misses += 1
+        field = compute_field(traversible, src, resolution, full_box, max_dist)
+        self._items[key] = field
+        if len(self._items) > self.capacity:
+            self._items.popitem(last=False)
+        return field
+
+    def clear(self) -> None:
+        self._items.clear()
