@@ -1,0 +1,268 @@
+"""The team loop: perception -> team map -> frontiers -> global assignment -> local policy, for N robots.
+
+It knows only contracts (core.interfaces) and the component factories chosen by name from the config.
+Events that trigger a new global assignment besides the periodic one: the episode start, a robot
+reached its goal, a robot's frontier vanished, a robot is stuck, the target was found.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from conav.core.config import TeamConfig
+from conav.core.geometry import MapGeometry
+from conav.core.interfaces import (
+    Assignment,
+    Detector,
+    Frontier,
+    GlobalPlanner,
+    Goal,
+    MapSnapshot,
+    PlanningContext,
+    RobotState,
+    TargetObject,
+)
+from conav.core.types import Action, Observation
+from conav.mapping.frontiers import extract_frontiers
+from conav.mapping.team_map import TeamMap
+from conav.planning.geodesic import traversible_grid
+from conav.planning.local import FmmLocalPolicy
+from conav.planning.stopping import choose_stop_goal
+
+#: a frontier goal counts as vanished when no frontier cell is left within this radius of it (metres)
+FRONTIER_VANISH_RADIUS = 0.5
+
+
+@dataclass
+class StepTimings:
+    """Per-stage wall times (seconds) of the team loop, summed over an episode."""
+
+    perception: list[float] = field(default_factory=list)
+    map_update: list[float] = field(default_factory=list)
+    frontiers: list[float] = field(default_factory=list)
+    global_plan: list[float] = field(default_factory=list)
+    local_plan: list[float] = field(default_factory=list)
+
+
+@dataclass
+class TeamState:
+    """What the loop remembers between steps (exposed for visualisation and results)."""
+
+    step: int = 0
+    robots: list[RobotState] = field(default_factory=list)
+    assignment: Assignment | None = None
+    frontiers: list[Frontier] = field(default_factory=list)
+    #: robot sent to stop next to the found target, and its stopping goal
+    stop_robot: int | None = None
+    stop_goal: Goal | None = None
+    #: robot sent towards the target while no stopping cell with a view of it is known yet
+    approach_robot: int | None = None
+    target: TargetObject | None = None
+    target_seen_step: int | None = None
+    last_plan_step: int = -(10**9)
+    plans: int = 0
+    stuck_events: int = 0
+
+
+class TeamAgent:
+    """Drives N robots from their observations to actions."""
+
+    def __init__(
+        self,
+        config: TeamConfig,
+        geometry: MapGeometry,
+        detector: Detector,
+        planner: GlobalPlanner,
+        floor_z: float = 0.0,
+    ) -> None:
+        self.config = config
+        self.geometry = geometry
+        self.detector = detector
+        self.planner = planner
+        self.floor_z = floor_z
+        self.timings = StepTimings()
+        self.state = TeamState()
+        self.team_map: TeamMap | None = None
+        self.policies: list[FmmLocalPolicy] = []
+        self.target_category = ""
+        self.rng = np.random.default_rng(0)
+        self._events: set[str] = set()
+        self._snapshot: MapSnapshot | None = None
+        self._traversible: NDArray[np.bool_] | None = None
+
+    # ------------------------------------------------------------------ episode
+    def reset(self, num_robots: int, target_category: str, rng: np.random.Generator) -> None:
+        cfg = self.config
+        self.rng = rng
+        self.target_category = target_category
+        self.team_map = TeamMap(self.geometry, cfg.map, num_robots, floor_z=self.floor_z)
+        self.policies = [FmmLocalPolicy(cfg.local, cfg.robot) for _ in range(num_robots)]
+        for p in self.policies:
+            p.reset()
+        self.detector.reset(np.random.default_rng(rng.integers(2**63)))
+        self.planner.reset(num_robots, np.random.default_rng(rng.integers(2**63)))
+        self.state = TeamState()
+        self.timings = StepTimings()
+        self._events = {"start"}
+
+    @property
+    def snapshot(self) -> MapSnapshot | None:
+        return self._snapshot
+
+    # ------------------------------------------------------------------ step
+    def act(self, observations: Sequence[Observation]) -> list[Action]:
+        assert self.team_map is not None, "reset() first"
+        cfg = self.config
+        st = self.state
+        st.step = observations[0].step
+        self._integrate(observations)
+        snap = self.team_map.snapshot()
+        self._snapshot = snap
+        traversible = traversible_grid(snap, cfg.local.inflation_radius)
+        self._traversible = traversible
+        robots = self._robot_states(observations)
+
+        t0 = time.perf_counter()
+        robot_cells = [self.geometry.pose_cell(r.pose) for r in robots]
+        st.frontiers = extract_frontiers(
+            snap, cfg.frontier, traversible, robot_cells, max_frontiers=cfg.planner.max_frontiers
+        )
+        self.timings.frontiers.append(time.perf_counter() - t0)
+
+        self._update_target(snap, robots, traversible)
+        self._check_vanished(robots)
+
+        t0 = time.perf_counter()
+        periodic = st.step - st.last_plan_step >= cfg.planner.replan_every
+        if self._events or periodic or st.assignment is None:
+            events = set(self._events) or {"periodic"}
+            ctx = PlanningContext(
+                step=st.step,
+                target_category=self.target_category,
+                map=snap,
+                frontiers=st.frontiers,
+                robots=robots,
+                previous=st.assignment,
+                events=events,
+                traversible=traversible,
+                rng=self.rng,
+            )
+            st.assignment = self.planner.assign(ctx)
+            st.last_plan_step = st.step
+            st.plans += 1
+            self._events = set()
+        self.timings.global_plan.append(time.perf_counter() - t0)
+        assert st.assignment is not None
+
+        t0 = time.perf_counter()
+        actions: list[Action] = []
+        for obs, robot in zip(observations, robots, strict=True):
+            rid = obs.robot_id
+            goal = self._goal_for(rid, st.assignment)
+            robot.goal = goal
+            decision = self.policies[rid].act(
+                obs.pose, obs.camera_pitch, goal, snap, obs.collided, stop_at_goal=goal.kind == "target"
+            )
+            if decision.reached and goal.kind != "target":
+                self._events.add("reached")
+            if decision.stuck:
+                self._events.add("stuck")
+                st.stuck_events += 1
+            actions.append(decision.action)
+        self.timings.local_plan.append(time.perf_counter() - t0)
+        st.robots = robots
+        return actions
+
+    # ------------------------------------------------------------------ pieces
+    def _integrate(self, observations: Sequence[Observation]) -> None:
+        assert self.team_map is not None
+        robot = self.config.robot
+        for obs in observations:
+            t0 = time.perf_counter()
+            detections = self.detector.detect(obs)
+            t1 = time.perf_counter()
+            self.team_map.update(obs, detections, self.target_category)
+            if obs.collided:
+                self.team_map.mark_collision(obs.pose, robot.radius, robot.forward_step)
+            t2 = time.perf_counter()
+            self.timings.perception.append(t1 - t0)
+            self.timings.map_update.append(t2 - t1)
+
+    def _robot_states(self, observations: Sequence[Observation]) -> list[RobotState]:
+        previous = {r.robot_id: r for r in self.state.robots}
+        robots = []
+        for obs in observations:
+            old = previous.get(obs.robot_id)
+            length = 0.0 if old is None else old.path_length + old.pose.distance_to(obs.pose)
+            robots.append(RobotState(obs.robot_id, obs.pose, old.goal if old else None, length))
+        return robots
+
+    def _update_target(
+        self, snap: MapSnapshot, robots: list[RobotState], traversible: NDArray[np.bool_]
+    ) -> None:
+        st = self.state
+        confirmed = [t for t in snap.confirmed_targets if t.category == self.target_category]
+        if snap.targets and st.target_seen_step is None:
+            st.target_seen_step = st.step
+        if not confirmed:
+            return
+        # the largest-support target; the nearest robot goes to a stopping cell with a view of it
+        target = max(confirmed, key=lambda t: (t.points, t.frames))
+        newly_found = st.target is None
+        st.target = target
+        if newly_found or st.step % 5 == 0 or st.stop_robot is None:
+            choice = choose_stop_goal(snap, target, robots, traversible, self.config.local.stop_max_distance)
+            if choice is not None:
+                st.stop_robot, st.stop_goal = choice
+                st.approach_robot = None
+            elif st.stop_robot is None:
+                # no stopping cell known yet: send the nearest robot towards the object to see more of it
+                cx, cy = target.centre_xy
+                nearest = min(robots, key=lambda r: float(np.hypot(r.pose.x - cx, r.pose.y - cy)))
+                st.approach_robot = nearest.robot_id
+        if newly_found:
+            self._events.add("target_found")
+
+    def _goal_for(self, robot_id: int, assignment: Assignment) -> Goal:
+        st = self.state
+        if st.stop_robot == robot_id and st.stop_goal is not None:
+            return st.stop_goal
+        if st.target is not None and st.approach_robot == robot_id:
+            return Goal(st.target.centre_xy, kind="sample")
+        if robot_id < len(assignment.goals):
+            return assignment.goals[robot_id]
+        return Goal((0.0, 0.0), kind="hold")
+
+    def _check_vanished(self, robots: list[RobotState]) -> None:
+        st = self.state
+        if st.assignment is None:
+            return
+        if not st.frontiers:
+            if any(g.kind == "frontier" for g in st.assignment.goals):
+                self._events.add("vanished")
+            return
+        cells = np.concatenate([f.cells for f in st.frontiers], axis=0)
+        fx, fy = self.geometry.cell_to_world(cells[:, 0], cells[:, 1])
+        for goal in st.assignment.goals:
+            if goal.kind != "frontier":
+                continue
+            d2 = (fx - goal.xy[0]) ** 2 + (fy - goal.xy[1]) ** 2
+            if float(d2.min()) > FRONTIER_VANISH_RADIUS**2:
+                self._events.add("vanished")
+                return
+
+    def episode_info(self) -> dict[str, Any]:
+        st = self.state
+        return {
+            "target_seen": st.target_seen_step is not None,
+            "target_seen_step": st.target_seen_step,
+            "target_confirmed": st.target is not None,
+            "plans": st.plans,
+            "stuck_events": st.stuck_events,
+        }

@@ -1,0 +1,348 @@
+"""The `conav` command: run, eval, demo, bench, episodes, scene."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from conav.core.config import TeamConfig, apply_overrides
+from conav.core.errors import ConavError, InputError
+
+DEMO_SCENE = "procedural:3"
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that prints one clear line (not the whole usage) and exits with 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        sys.stderr.write(f"conav: error: {message} (see `{self.prog} --help`)\n")
+        raise SystemExit(2)
+
+
+def _add_team_args(p: argparse.ArgumentParser, multi: bool = False) -> None:
+    if multi:
+        p.add_argument("--robots", default="2", help="team sizes, comma separated (e.g. 1,2,3)")
+        p.add_argument("--planner", default="cost_utility", help="planner names, comma separated")
+    else:
+        p.add_argument("--robots", type=int, default=2, help="number of robots")
+        p.add_argument("--planner", default="cost_utility", help="global planner name")
+    p.add_argument("--seed", type=int, default=0, help="run seed (same seed, same run)")
+    p.add_argument("--max-steps", type=int, default=500)
+    p.add_argument("--success-distance", type=float, default=0.1, help="metres (0.1 as the paper)")
+    p.add_argument("--replan-every", type=int, default=25, help="global replanning period in steps")
+    p.add_argument("--cu-lambda", type=float, default=None, help="cost-utility trade-off lambda")
+    p.add_argument("--miss-rate", type=float, default=0.0, help="oracle detector: miss probability")
+    p.add_argument("--false-positive-rate", type=float, default=0.0,
+                   help="oracle detector: false positives per frame")
+    p.add_argument("--odometry-noise", type=float, default=0.0, help="odometry noise per metre moved")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override any config field, e.g. --set local.lookahead=0.75 (JSON values)")
+    g = p.add_argument_group("VLM planner (--planner vlm)")
+    g.add_argument("--vlm-base-url", default=None, help="OpenAI-compatible endpoint, e.g. http://localhost:8000/v1")
+    g.add_argument("--vlm-model", default="gpt-4o")
+    g.add_argument("--vlm-api-key-env", default="OPENAI_API_KEY",
+                   help="environment variable holding the API key")
+    g.add_argument("--vlm-cache", default=None, metavar="DIR", help="reply cache directory")
+    g.add_argument("--vlm-cache-mode", default=None, choices=["off", "read", "write", "readwrite"],
+                   help="default: readwrite when --vlm-cache is given, else off")
+    g.add_argument("--vlm-map", default="semantic", choices=["semantic", "obstacle"])
+    g.add_argument("--vlm-images", default="per_frontier", choices=["per_frontier", "composite"])
+    g.add_argument("--vlm-fallback", default="cost_utility", help="classical planner used on bad replies")
+    g.add_argument("--vlm-timeout", type=float, default=60.0, help="seconds per request")
+    g.add_argument("--vlm-max-attempts", type=int, default=4)
+    g.add_argument("--vlm-budget-usd", type=float, default=None, help="stop calling the VLM past this cost")
+    g.add_argument("--vlm-log", default=None, metavar="FILE", help="JSONL log of every VLM call")
+
+
+def _config_from(args: argparse.Namespace, robots: int, planner: str) -> TeamConfig:
+    cfg = TeamConfig()
+    cfg.robots = robots
+    cfg.planner.name = planner
+    cfg.seed = args.seed
+    cfg.max_steps = args.max_steps
+    cfg.success_distance = args.success_distance
+    cfg.planner.replan_every = args.replan_every
+    if args.cu_lambda is not None:
+        cfg.planner.cu_lambda = args.cu_lambda
+    cfg.perception.miss_rate = args.miss_rate
+    cfg.perception.false_positive_rate = args.false_positive_rate
+    cfg.odometry_noise = args.odometry_noise
+    v = cfg.vlm
+    v.base_url = args.vlm_base_url
+    v.model = args.vlm_model
+    v.api_key_env = args.vlm_api_key_env
+    v.cache_dir = args.vlm_cache
+    v.cache_mode = args.vlm_cache_mode or ("readwrite" if args.vlm_cache else "off")
+    v.map_mode = args.vlm_map
+    v.image_mode = args.vlm_images
+    v.fallback = args.vlm_fallback
+    v.timeout_s = args.vlm_timeout
+    v.max_attempts = args.vlm_max_attempts
+    v.budget_usd = args.vlm_budget_usd
+    v.log_path = args.vlm_log
+    overrides: dict[str, Any] = {}
+    for item in args.set:
+        if "=" not in item:
+            raise InputError(f"--set {item!r}: expected KEY=VALUE")
+        key, raw = item.split("=", 1)
+        try:
+            overrides[key] = json.loads(raw)
+        except json.JSONDecodeError:
+            overrides[key] = raw
+    apply_overrides(cfg, overrides, where="--set")
+    return cfg
+
+
+def _check_planner(name: str) -> None:
+    from conav.planning.registry import planner_names
+
+    if name not in planner_names():
+        raise InputError(f"unknown planner {name!r} (known: {', '.join(planner_names())})")
+
+
+def _int_list(text: str, flag: str) -> list[int]:
+    try:
+        values = [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise InputError(f"{flag} {text!r}: expected integers separated by commas") from None
+    if not values or min(values) < 1:
+        raise InputError(f"{flag} {text!r}: team sizes must be >= 1")
+    return values
+
+
+# ---------------------------------------------------------------------------------------------- run
+def cmd_run(args: argparse.Namespace) -> int:
+    from conav.eval.episode import run_episode
+    from conav.sim.datasets import load_episodes
+
+    _check_planner(args.planner)
+    if args.robots < 1:
+        raise InputError("--robots must be >= 1")
+    cfg = _config_from(args, args.robots, args.planner)
+    episodes = load_episodes(args.scene, args.episode + 1, seed=args.seed)
+    if args.episode >= len(episodes):
+        raise InputError(f"--episode {args.episode}: {args.scene} has only {len(episodes)} episodes")
+    scene_spec, episode = episodes[args.episode]
+    out = Path(args.out) if args.out else None
+    hook, finish = _video_hook(out, episode, cfg, args.video)
+    record = run_episode(scene_spec, episode, cfg, on_step=hook)
+    files = finish()
+    if out is not None:
+        from conav.eval.results import append_result
+
+        out.mkdir(parents=True, exist_ok=True)
+        append_result(out / "results.jsonl", record)
+        files.append(out / "results.jsonl")
+    if files:
+        record["files"] = [str(f) for f in files]
+    if args.json:
+        print(json.dumps(record, allow_nan=False))
+    else:
+        _print_record(record)
+    return 0
+
+
+def _video_hook(out: Path | None, episode: Any, cfg: TeamConfig, enabled: bool) -> tuple[Any, Any]:
+    if not enabled:
+        return None, list
+    from conav.viz.episode_video import EpisodeVideo
+
+    out = out or Path("out")
+    video = EpisodeVideo(out, episode, cfg)
+    return video.on_step, video.finish
+
+
+def _print_record(r: dict[str, Any]) -> None:
+    outcome = "SUCCESS" if r["success"] else f"failure ({r['failure']})"
+    print(
+        f"{r['scene']} episode {r['episode_id']}: find {r['category']} with {r['robots']} robot(s), "
+        f"planner {r['planner']}: {outcome} in {r['steps']} steps, SPL {r['spl']:.3f}, DTG {r['dtg']:.2f} m, "
+        f"{r['wall_s']:.1f} s"
+    )
+    for f in r.get("files", []):
+        print(f"  wrote {f}")
+
+
+# ---------------------------------------------------------------------------------------------- eval
+def cmd_eval(args: argparse.Namespace) -> int:
+    from conav.eval.runner import build_tasks, run_eval
+    from conav.eval.results import read_results
+    from conav.eval.tables import format_table1, format_table2, summarize
+    from conav.sim.datasets import load_episodes
+
+    planners = [p for p in args.planner.split(",") if p]
+    for p in planners:
+        _check_planner(p)
+    robot_counts = _int_list(args.robots, "--robots")
+    source = args.dataset or args.scenes
+    if not source:
+        raise InputError("give --scenes procedural:A-B or --dataset DIR")
+    episodes = load_episodes(source, args.episodes_per_scene, seed=args.seed, scenes_dir=args.scenes_dir)
+    base = _config_from(args, robot_counts[0], planners[0])
+    tasks = build_tasks(episodes, base, planners, robot_counts)
+    out = Path(args.out)
+    for _ in run_eval(tasks, out, resume=args.resume, backend=args.backend, workers=args.workers,
+                      ray_address=args.ray_address, progress=not args.no_progress):
+        pass
+    keys = {t.key for t in tasks}
+    from conav.eval.results import result_key
+
+    records = [r for r in read_results(out) if result_key(r) in keys]
+    if args.json:
+        print(json.dumps({"summary": summarize(records)}, allow_nan=False))
+    else:
+        print(format_table1(records))
+        if any(r.get("planner") == "vlm" for r in records):
+            print(format_table2(records))
+        print(f"results: {out}")
+    return 0
+
+
+# ---------------------------------------------------------------------------------------------- demo
+def cmd_demo(args: argparse.Namespace) -> int:
+    from conav.eval.episode import run_episode
+    from conav.eval.results import append_result
+    from conav.sim.datasets import load_episodes
+
+    planner = args.planner or ("vlm" if args.vlm_base_url else "semantic")
+    _check_planner(planner)
+    cfg = _config_from(args, args.robots, planner)
+    scene_spec, episode = load_episodes(args.scene, args.episode + 1, seed=args.seed)[args.episode]
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    print(f"conav demo: {args.robots} robots search {scene_spec} for a {episode.object_category} "
+          f"(planner {planner})", flush=True)
+    hook, finish = _video_hook(out, episode, cfg, True)
+    record = run_episode(scene_spec, episode, cfg, on_step=hook)
+    files = finish()
+    results = out / "results.jsonl"
+    if results.exists():
+        results.unlink()
+    append_result(results, record)
+    summary = out / "summary.json"
+    summary.write_text(json.dumps(record, indent=2, allow_nan=False) + "\n")
+    record["files"] = [str(f) for f in [*files, results, summary]]
+    _print_record(record)
+    return 0
+
+
+# ---------------------------------------------------------------------------------------------- bench
+def cmd_bench(args: argparse.Namespace) -> int:
+    from conav.eval.bench import run_bench
+
+    report = run_bench(quick=args.quick, profile=Path(args.profile) if args.profile else None,
+                       threads=args.threads)
+    if args.json:
+        print(json.dumps(report, allow_nan=False))
+    else:
+        from conav.eval.bench import format_report
+
+        print(format_report(report))
+    return 0
+
+
+# ---------------------------------------------------------------------------------------------- data
+def cmd_episodes_generate(args: argparse.Namespace) -> int:
+    from conav.sim.datasets import generate_dataset
+
+    path = generate_dataset(args.scenes, args.per_scene, Path(args.out), seed=args.seed, split=args.split,
+                            progress=not args.no_progress)
+    print(f"wrote {path}")
+    return 0
+
+
+def cmd_scene_render(args: argparse.Namespace) -> int:
+    from conav.viz.scene_view import render_scene_overview
+
+    path = render_scene_overview(args.scene, Path(args.out))
+    print(f"wrote {path}")
+    return 0
+
+
+# ---------------------------------------------------------------------------------------------- main
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="conav", description="Multi-robot object-goal navigation with a VLM planner.")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    p = sub.add_parser("run", help="run one episode")
+    p.add_argument("--scene", required=True, help="procedural:SEED, a mesh path, or a dataset dir")
+    p.add_argument("--episode", type=int, default=0, help="episode index in the scene")
+    p.add_argument("--out", default=None, help="directory for results.jsonl and the video")
+    p.add_argument("--video", action="store_true", help="record an MP4 of the top-view map and views")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    _add_team_args(p)
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("eval", help="evaluate planners on many episodes")
+    p.add_argument("--scenes", default=None, help="procedural:A-B (or a Habitat dataset dir)")
+    p.add_argument("--dataset", default=None, help="Habitat ObjectNav dataset dir or .json.gz")
+    p.add_argument("--scenes-dir", default=None, help="where scene meshes of a dataset live")
+    p.add_argument("--episodes-per-scene", type=int, default=None)
+    p.add_argument("--out", required=True, help="results JSONL file (appended)")
+    p.add_argument("--workers", type=int, default=1)
+    p.add_argument("--backend", default=None, choices=["serial", "process", "ray"],
+                   help="default: serial for 1 worker, process otherwise")
+    p.add_argument("--ray-address", default=None, help="existing Ray cluster (default: start a local one)")
+    p.add_argument("--resume", action="store_true", help="skip episodes already in --out")
+    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    _add_team_args(p, multi=True)
+    p.set_defaults(func=cmd_eval)
+
+    p = sub.add_parser("demo", help="a 2-robot search in a procedural house, with a video")
+    p.add_argument("--scene", default=DEMO_SCENE)
+    p.add_argument("--episode", type=int, default=0)
+    p.add_argument("--out", default="demo_out")
+    _add_team_args(p)
+    p.set_defaults(func=cmd_demo, planner=None)
+
+    p = sub.add_parser("bench", help="time every stage of the loop on a fixed workload")
+    p.add_argument("--json", action="store_true")
+    p.add_argument("--quick", action="store_true", help="fewer repetitions")
+    p.add_argument("--profile", default=None, metavar="FILE", help="write a profile of the hot path")
+    p.add_argument("--threads", type=int, default=2, help="renderer threads (and BLAS threads)")
+    p.set_defaults(func=cmd_bench)
+
+    p = sub.add_parser("episodes", help="episode datasets")
+    esub = p.add_subparsers(dest="episodes_command", required=True, parser_class=_Parser)
+    g = esub.add_parser("generate", help="generate ObjectNav episodes in Habitat v2 format")
+    g.add_argument("--scenes", required=True, help="procedural:A-B")
+    g.add_argument("--per-scene", type=int, required=True)
+    g.add_argument("--out", required=True)
+    g.add_argument("--seed", type=int, default=0)
+    g.add_argument("--split", default="val")
+    g.add_argument("--no-progress", action="store_true")
+    g.set_defaults(func=cmd_episodes_generate)
+
+    p = sub.add_parser("scene", help="scenes")
+    ssub = p.add_subparsers(dest="scene_command", required=True, parser_class=_Parser)
+    r = ssub.add_parser("render", help="write a camera frame and a top-down view of a scene")
+    r.add_argument("scene", help="procedural:SEED or a mesh path")
+    r.add_argument("--out", required=True, help="PNG file")
+    r.set_defaults(func=cmd_scene_render)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if getattr(args, "backend", "x") is None:
+        args.backend = "serial" if args.workers <= 1 else "process"
+    os.environ.setdefault("OMP_NUM_THREADS", "2")
+    try:
+        return int(args.func(args))
+    except ConavError as exc:
+        sys.stderr.write(f"conav: error: {exc}\n")
+        return 2
+    except KeyboardInterrupt:
+        sys.stderr.write("conav: interrupted\n")
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

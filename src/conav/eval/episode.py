@@ -1,0 +1,169 @@
+"""Run one episode of a team in the embedded simulator and score it: the unit of every evaluation."""
+
+from __future__ import annotations
+
+import functools
+import math
+import time
+import zlib
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from conav.agent.team import TeamAgent
+from conav.core.config import TeamConfig
+from conav.core.geometry import MapGeometry
+from conav.core.types import Episode, Observation
+from conav.eval.metrics import classify_failure, episode_metrics
+from conav.perception.registry import make_detector
+from conav.planning.registry import make_planner
+from conav.sim.env import MultiRobotSim
+from conav.sim.navigability import NavGrid
+from conav.sim.render import Renderer, make_renderer
+from conav.sim.scene import Scene
+from conav.sim.scenes import load_scene
+
+
+@dataclass
+class SceneAssets:
+    """A scene with what is expensive to build from it, cached per process."""
+
+    scene: Scene
+    renderer: Renderer
+    navgrid: NavGrid
+
+
+@functools.lru_cache(maxsize=4)
+def scene_assets(scene_spec: str, robot_radius: float = 0.18, robot_height: float = 0.88) -> SceneAssets:
+    scene = load_scene(scene_spec)
+    renderer = make_renderer(scene)
+    navgrid = NavGrid.build(scene, robot_radius=robot_radius, robot_height=robot_height, renderer=renderer)
+    return SceneAssets(scene, renderer, navgrid)
+
+
+def episode_seed(base_seed: int, scene_id: str, episode_id: str) -> int:
+    """A seed that depends only on the run seed and the episode's identity (not on order or worker)."""
+    return (base_seed * 1_000_003 + zlib.crc32(f"{scene_id}|{episode_id}".encode())) % (2**32)
+
+
+def team_map_geometry(config: TeamConfig, episode: Episode) -> MapGeometry:
+    x, y, _ = episode.start_position
+    return MapGeometry.centred(x, y, config.map.size_m, config.map.resolution)
+
+
+#: called after every step with (step, observations, agent, sim) — used for videos and live views
+StepHook = Callable[[int, list[Observation], TeamAgent, MultiRobotSim], None]
+
+
+def run_episode(
+    scene_spec: str,
+    episode: Episode,
+    config: TeamConfig,
+    on_step: StepHook | None = None,
+) -> dict[str, Any]:
+    """Run ``episode`` with ``config.robots`` robots; return the JSON-safe result record."""
+    t_start = time.perf_counter()
+    assets = scene_assets(scene_spec, config.robot.radius, config.robot.height)
+    seed = episode_seed(config.seed, episode.scene_id, episode.episode_id)
+    sim = MultiRobotSim(assets.scene, config, renderer=assets.renderer, navgrid=assets.navgrid)
+    detector = make_detector(config)
+    set_categories = getattr(detector, "set_scene_categories", None)
+    if set_categories is not None:
+        set_categories({i.id: (i.goal_category or i.category) for i in assets.scene.instances.values()})
+    planner = make_planner(config)
+    agent = TeamAgent(
+        config, team_map_geometry(config, episode), detector, planner, floor_z=assets.scene.floor_z
+    )
+    rng = np.random.default_rng(seed)
+    observations = sim.reset(episode, config.robots, seed)
+    agent.reset(config.robots, episode.object_category, rng)
+    try:
+        while not sim.episode_over:
+            actions = agent.act(observations)
+            observations = sim.step(actions)
+            if on_step is not None:
+                on_step(sim.step_count, observations, agent, sim)
+    finally:
+        planner.close()
+    return _score(scene_spec, episode, config, sim, agent, assets.navgrid, planner.episode_stats(),
+                  time.perf_counter() - t_start)
+
+
+def _score(
+    scene_spec: str,
+    episode: Episode,
+    config: TeamConfig,
+    sim: MultiRobotSim,
+    agent: TeamAgent,
+    navgrid: NavGrid,
+    planner_stats: dict[str, Any],
+    wall_s: float,
+) -> dict[str, Any]:
+    targets = episode.view_point_xy
+    start = np.asarray(episode.start_position[:2], dtype=np.float64)
+    d0 = navgrid.distance_to_set(start, targets)
+    finals = [navgrid.distance_to_set(np.array([p.x, p.y]), targets) for p in sim.true_poses]
+    stop_robot = sim.stop_robot
+    stop_distance = finals[stop_robot] if stop_robot is not None else math.inf
+    path_lengths = sim.path_lengths()
+    metrics = episode_metrics(
+        success_distance=config.success_distance,
+        stop_robot=stop_robot,
+        stop_distance=stop_distance,
+        final_distances=finals,
+        initial_distance=d0,
+        path_lengths=path_lengths,
+    )
+    info = agent.episode_info()
+    failure = classify_failure(
+        success=bool(metrics["success"]),
+        stop_robot=stop_robot,
+        stop_distance=stop_distance,
+        target_seen=bool(info["target_seen"]),
+        target_confirmed=bool(info["target_confirmed"]),
+        stuck_events=int(info["stuck_events"]),
+        initial_distance=d0,
+        steps=sim.step_count,
+        max_steps=config.max_steps,
+    )
+    t = agent.timings
+    record: dict[str, Any] = {
+        "scene": scene_spec,
+        "episode_id": episode.episode_id,
+        "category": episode.object_category,
+        "planner": config.planner.name,
+        "robots": config.robots,
+        "seed": config.seed,
+        **metrics,
+        "steps": sim.step_count,
+        "path_lengths": [round(p, 4) for p in path_lengths],
+        "stop_robot": stop_robot,
+        "failure": failure,
+        "geodesic_start": _finite(d0),
+        **info,
+        "wall_s": round(wall_s, 3),
+        "ms_map_update": _median_ms(t.map_update),
+        "ms_local_plan": _median_ms(t.local_plan),
+        "ms_global_plan": _median_ms(t.global_plan),
+        **planner_stats,
+    }
+    if config.planner.name == "vlm":
+        record["vlm_model"] = config.vlm.model
+        record["vlm_map"] = config.vlm.map_mode
+    return record
+
+
+def _median_ms(values: list[float]) -> float:
+    return round(float(np.median(values)) * 1000.0, 3) if values else 0.0
+
+
+def _finite(x: float) -> float | None:
+    return None if not math.isfinite(x) else round(x, 4)
+
+
+def video_path(out_dir: Path, episode: Episode, suffix: str = ".mp4") -> Path:
+    safe = "".join(c if c.isalnum() or c in "-_" else "_" for c in f"{episode.scene_id}_{episode.episode_id}")
+    return out_dir / f"{safe}{suffix}"
