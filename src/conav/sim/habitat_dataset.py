@@ -1,0 +1,448 @@
+"""Read and write ObjectNav episode datasets in habitat-lab's ``ObjectNav-v1`` format (HM3D v1/v2).
+
+Files written by :func:`write_dataset` load unchanged in habitat-lab and in conav:
+
+- ``{out_dir}/{split}/{split}.json.gz``: the index, with an empty ``episodes`` list and the category maps;
+- ``{out_dir}/{split}/content/{scene}.json.gz``: one shard per scene with ``episodes`` and
+  ``goals_by_category`` (keyed ``f"{basename(scene_id)}_{category}"``), ``scene`` being the scene file's
+  basename up to its first dot (``TEEsavR23oF`` for ``.../TEEsavR23oF.basis.glb``).
+
+Frames: habitat data are y-up; every position is converted with :mod:`conav.core.habitat_frames` here and
+nowhere else, so an :class:`~conav.core.types.Episode` is always in the z-up world with conav yaws.
+
+Scene ids: a scan's id is kept as written in the file
+(e.g. ``hm3d/val/00800-TEEsavR23oF/TEEsavR23oF.basis.glb``) and resolved against a scenes directory by
+:func:`resolve_scene_path`. conav's procedural scenes ``procedural:<seed>`` are written as
+``procedural/proc-<seed:05d>.glb`` (a habitat-style relative path; no such file exists, habitat-lab only
+needs the string) and mapped back to ``procedural:<seed>`` on reading.
+
+Episode ids: habitat-lab replaces ``episode_id`` by the episode's index in its content file; conav keeps
+the id written in the file. Where a file repeats an id within one scene, the later episodes get
+``"<id>#<index>"`` so that ``(scene_id, episode_id)`` is unique. A non-default ``scene_dataset_config`` is
+kept in ``Episode.info["scene_dataset_config"]`` and written back to its own field.
+"""
+
+from __future__ import annotations
+
+import glob
+import gzip
+import json
+import math
+import os
+import re
+import tempfile
+import zlib
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+from typing import Any
+
+from conav.core.errors import InputError
+from conav.core.habitat_frames import (
+    habitat_quat_to_yaw,
+    habitat_to_world,
+    world_to_habitat,
+    yaw_to_habitat_quat,
+)
+from conav.core.types import GOAL_CATEGORIES, Episode, ObjectGoal, ViewPoint
+
+#: habitat's HM3D category map, also used for conav-written datasets
+CATEGORY_TO_ID: dict[str, int] = {c: i for i, c in enumerate(GOAL_CATEGORIES)}
+PROCEDURAL_PREFIX = "procedural:"
+PROCEDURAL_HABITAT_DIR = "procedural"
+HABITAT_SCENE_PREFIX = "data/scene_datasets/"
+DEFAULT_SCENE_DATASET_CONFIG = "default"
+DEFAULT_CONTENT_SCENES_PATH = "{data_path}/content/{scene}.json.gz"
+_PROC_FILE_RE = re.compile(r"^proc-(\d+)\.glb$")
+_INFO_KEYS = ("geodesic_distance", "euclidean_distance", "closest_goal_object_id")
+
+
+# --------------------------------------------------------------------------------------------- scene ids
+def to_habitat_scene_id(scene_id: str) -> str:
+    """Habitat ``scene_id`` string for a conav scene id (procedural ids get a file-like name)."""
+    if scene_id.startswith(PROCEDURAL_PREFIX):
+        seed = _procedural_seed(scene_id[len(PROCEDURAL_PREFIX) :], scene_id)
+        return f"{PROCEDURAL_HABITAT_DIR}/proc-{seed:05d}.glb"
+    return scene_id
+
+
+def from_habitat_scene_id(scene_id: str) -> str:
+    """conav scene id for a habitat ``scene_id`` (inverse of :func:`to_habitat_scene_id`)."""
+    sid = scene_id[len(HABITAT_SCENE_PREFIX) :] if scene_id.startswith(HABITAT_SCENE_PREFIX) else scene_id
+    parent, name = os.path.split(sid)
+    m = _PROC_FILE_RE.match(name)
+    if m and os.path.basename(parent) == PROCEDURAL_HABITAT_DIR:
+        return f"{PROCEDURAL_PREFIX}{int(m.group(1))}"
+    return scene_id
+
+
+def resolve_scene_path(scene_id: str, scenes_dir: str | os.PathLike[str]) -> str:
+    """What to load for an episode's scene: ``procedural:<seed>``, or the scan file under ``scenes_dir``.
+
+    As habitat-lab does, a leading ``data/scene_datasets/`` is stripped before joining with ``scenes_dir``.
+    Absolute paths are returned unchanged.
+    """
+    conav_id = from_habitat_scene_id(scene_id)
+    if conav_id.startswith(PROCEDURAL_PREFIX):
+        return conav_id
+    sid = scene_id[len(HABITAT_SCENE_PREFIX) :] if scene_id.startswith(HABITAT_SCENE_PREFIX) else scene_id
+    if os.path.isabs(sid):
+        return sid
+    return os.path.join(os.fspath(scenes_dir), sid)
+
+
+def content_scene_name(habitat_scene_id: str) -> str:
+    """Name of a scene's content shard: the scene file's basename up to its first dot."""
+    return os.path.basename(habitat_scene_id).split(".")[0]
+
+
+def goals_key(habitat_scene_id: str, category: str) -> str:
+    return f"{os.path.basename(habitat_scene_id)}_{category}"
+
+
+def _procedural_seed(text: str, where: str) -> int:
+    try:
+        seed = int(text)
+    except ValueError:
+        raise InputError(f"procedural scene id {where!r}: expected 'procedural:<integer seed>'") from None
+    if seed < 0:
+        raise InputError(f"procedural scene id {where!r}: the seed must be >= 0")
+    return seed
+
+
+# --------------------------------------------------------------------------------------------- writing
+def _floats(values: Iterable[Any]) -> list[float]:
+    return [float(v) for v in values]
+
+
+def _habitat_position(p: Sequence[float]) -> list[float]:
+    return _floats(world_to_habitat(p))
+
+
+def _goal_to_dict(goal: ObjectGoal) -> dict[str, Any]:
+    return {
+        "position": _habitat_position(goal.position),
+        "radius": None,
+        "object_id": int(goal.object_id),
+        "object_name": goal.object_name or goal.object_category,
+        "object_name_id": CATEGORY_TO_ID.get(goal.object_category, -1),
+        "object_category": goal.object_category,
+        "room_id": goal.room_id,
+        "room_name": goal.room_name,
+        "view_points": [
+            {
+                "agent_state": {
+                    "position": _habitat_position(vp.position),
+                    "rotation": _floats(yaw_to_habitat_quat(vp.yaw)),
+                },
+                "iou": float(vp.iou),
+            }
+            for vp in goal.view_points
+        ],
+    }
+
+
+def _json_value(v: Any) -> Any:
+    """Plain-JSON copy of an info value (numpy scalars and arrays become Python numbers and lists)."""
+    if isinstance(v, dict):
+        return {str(k): _json_value(x) for k, x in v.items()}
+    if isinstance(v, list | tuple):
+        return [_json_value(x) for x in v]
+    if hasattr(v, "tolist"):
+        return v.tolist()
+    if isinstance(v, float) and not math.isfinite(v):
+        return None  # JSON has no inf/nan; habitat writes null for unknown distances
+    return v
+
+
+def _episode_to_dict(ep: Episode, habitat_scene: str) -> dict[str, Any]:
+    info = dict(ep.info)
+    scene_dataset_config = str(info.pop("scene_dataset_config", DEFAULT_SCENE_DATASET_CONFIG))
+    for k in _INFO_KEYS:
+        info.setdefault(k, None)
+    return {
+        "episode_id": str(ep.episode_id),
+        "scene_id": habitat_scene,
+        "scene_dataset_config": scene_dataset_config,
+        "additional_obj_config_paths": [],
+        "start_position": _habitat_position(ep.start_position),
+        "start_rotation": _floats(yaw_to_habitat_quat(ep.start_yaw)),
+        "info": _json_value(info),
+        "goals": [],
+        "start_room": None,
+        "shortest_paths": None,
+        "object_category": ep.object_category,
+    }
+
+
+def _write_json_gz(path: Path, payload: dict[str, Any]) -> None:
+    """Write gzip-compressed JSON atomically (temporary file in the same folder, then ``os.replace``)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as raw, gzip.GzipFile(fileobj=raw, mode="wb", mtime=0) as gz:
+            gz.write(json.dumps(payload).encode("utf-8"))
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def _goal_signature(goals: list[ObjectGoal]) -> list[tuple[Any, ...]]:
+    return sorted(
+        (g.object_id, g.position, tuple((vp.position, vp.yaw, vp.iou) for vp in g.view_points)) for g in goals
+    )
+
+
+def write_dataset(out_dir: Path, split: str, episodes: list[Episode]) -> Path:
+    """Write ``episodes`` as a content-sharded Habitat ObjectNav dataset; returns the index file's path.
+
+    The habitat format stores one goal list per (scene, category), so all episodes of a scene with the
+    same category must carry the same goals (conav's generator guarantees it). Shards of scenes that are
+    no longer in the dataset are removed, so the split folder always describes exactly ``episodes``.
+    """
+    if not split or "/" in split or split.startswith("."):
+        raise InputError(f"dataset split {split!r}: expected a plain folder name such as 'val'")
+    split_dir = Path(out_dir) / split
+    by_scene: dict[str, list[Episode]] = {}
+    for ep in episodes:
+        if ep.object_category not in CATEGORY_TO_ID:
+            raise InputError(
+                f"episode {ep.episode_id!r}: unknown object_category {ep.object_category!r} "
+                f"(expected one of {', '.join(GOAL_CATEGORIES)})"
+            )
+        by_scene.setdefault(to_habitat_scene_id(ep.scene_id), []).append(ep)
+
+    shards: dict[str, dict[str, Any]] = {}
+    for habitat_scene, eps in by_scene.items():
+        name = content_scene_name(habitat_scene)
+        if name in shards:
+            raise InputError(
+                f"scenes {habitat_scene!r} and another one share the content shard name {name!r}"
+            )
+        goals_by_category: dict[str, list[dict[str, Any]]] = {}
+        signatures: dict[str, list[tuple[Any, ...]]] = {}
+        for ep in eps:
+            key = goals_key(habitat_scene, ep.object_category)
+            sig = _goal_signature(ep.goals)
+            if key not in signatures:
+                signatures[key] = sig
+                goals_by_category[key] = [_goal_to_dict(g) for g in ep.goals]
+            elif signatures[key] != sig:
+                raise InputError(
+                    f"episode {ep.episode_id!r}: its {ep.object_category!r} goals differ from those of an "
+                    f"earlier episode of scene {ep.scene_id!r}; the Habitat format keeps one goal list per "
+                    "(scene, category)"
+                )
+        shards[name] = {
+            "episodes": [_episode_to_dict(ep, habitat_scene) for ep in eps],
+            "goals_by_category": goals_by_category,
+        }
+
+    content_dir = split_dir / "content"
+    for name, payload in shards.items():
+        _write_json_gz(content_dir / f"{name}.json.gz", payload)
+    if content_dir.is_dir():
+        for stale in content_dir.glob("*.json.gz"):
+            if stale.name[: -len(".json.gz")] not in shards:
+                stale.unlink()
+    index = split_dir / f"{split}.json.gz"
+    _write_json_gz(
+        index,
+        {
+            "episodes": [],
+            "category_to_task_category_id": dict(CATEGORY_TO_ID),
+            "category_to_scene_annotation_category_id": dict(CATEGORY_TO_ID),
+        },
+    )
+    return index
+
+
+# --------------------------------------------------------------------------------------------- reading
+def _load_json(path: Path) -> dict[str, Any]:
+    try:
+        if path.name.endswith(".gz"):
+            with gzip.open(path, "rb") as f:
+                raw = f.read()
+        else:
+            raw = path.read_bytes()
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such file") from None
+    except (OSError, EOFError, zlib.error) as e:
+        raise InputError(f"{path}: not a readable gzip file ({e})") from None
+    try:
+        data = json.loads(raw.decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise InputError(f"{path}: not valid JSON ({e})") from None
+    if not isinstance(data, dict):
+        raise InputError(f"{path}: expected a JSON object at the top level, found {type(data).__name__}")
+    return data
+
+
+def _field(d: Any, key: str, where: str) -> Any:
+    if not isinstance(d, dict):
+        raise InputError(f"{where}: expected an object, found {type(d).__name__}")
+    if key not in d:
+        raise InputError(f"{where}: missing field {key!r}")
+    return d[key]
+
+
+def _vec(v: Any, n: int, where: str) -> list[float]:
+    if not isinstance(v, list | tuple) or len(v) != n:
+        raise InputError(f"{where}: expected a list of {n} numbers, found {v!r}")
+    try:
+        out = [float(x) for x in v]
+    except (TypeError, ValueError):
+        raise InputError(f"{where}: expected a list of {n} numbers, found {v!r}") from None
+    if not all(math.isfinite(x) for x in out):
+        raise InputError(f"{where}: non-finite value in {v!r}")
+    return out
+
+
+def _world_position(v: Any, where: str) -> tuple[float, float, float]:
+    p = habitat_to_world(_vec(v, 3, where))
+    return (float(p[0]), float(p[1]), float(p[2]))
+
+
+def _category(v: Any, where: str) -> str:
+    if v not in CATEGORY_TO_ID:
+        raise InputError(
+            f"{where}: unknown object category {v!r} (expected one of {', '.join(GOAL_CATEGORIES)})"
+        )
+    return str(v)
+
+
+def _parse_goal(g: Any, where: str) -> ObjectGoal:
+    category = _category(_field(g, "object_category", where), f"{where}.object_category")
+    view_points: list[ViewPoint] = []
+    for j, vp in enumerate(_field(g, "view_points", where) or []):
+        w = f"{where}.view_points[{j}]"
+        state = _field(vp, "agent_state", w)
+        pos = _world_position(_field(state, "position", f"{w}.agent_state"), f"{w}.agent_state.position")
+        rot = state.get("rotation") if isinstance(state, dict) else None
+        yaw = 0.0 if rot is None else habitat_quat_to_yaw(_vec(rot, 4, f"{w}.agent_state.rotation"))
+        iou = vp.get("iou", 1.0)
+        view_points.append(ViewPoint(position=pos, yaw=yaw, iou=1.0 if iou is None else float(iou)))
+    object_id = _field(g, "object_id", where)
+    try:
+        oid = int(object_id)
+    except (TypeError, ValueError):
+        raise InputError(f"{where}.object_id: expected an integer, found {object_id!r}") from None
+    room_id = g.get("room_id")
+    room_name = g.get("room_name")
+    return ObjectGoal(
+        object_id=oid,
+        object_category=category,
+        position=_world_position(_field(g, "position", where), f"{where}.position"),
+        view_points=view_points,
+        object_name=str(g.get("object_name") or ""),
+        room_id=None if room_id is None else str(room_id),
+        room_name=None if room_name is None else str(room_name),
+    )
+
+
+def _parse_goals_by_category(data: dict[str, Any], path: Path) -> dict[str, list[ObjectGoal]]:
+    raw = data.get("goals_by_category")
+    if raw is None:
+        return {}
+    if not isinstance(raw, dict):
+        raise InputError(f"{path}: field 'goals_by_category' must be an object")
+    out: dict[str, list[ObjectGoal]] = {}
+    for key, goals in raw.items():
+        if not isinstance(goals, list):
+            raise InputError(f"{path}: goals_by_category[{key!r}] must be a list")
+        out[key] = [_parse_goal(g, f"{path}: goals_by_category[{key!r}][{j}]") for j, g in enumerate(goals)]
+    return out
+
+
+def _parse_episodes(data: dict[str, Any], path: Path, seen: set[tuple[str, str]]) -> list[Episode]:
+    raw_eps = _field(data, "episodes", str(path))
+    if not isinstance(raw_eps, list):
+        raise InputError(f"{path}: field 'episodes' must be a list")
+    goals_by_category = _parse_goals_by_category(data, path)
+    episodes: list[Episode] = []
+    for i, e in enumerate(raw_eps):
+        where = f"{path}: episodes[{i}]"
+        habitat_scene = str(_field(e, "scene_id", where))
+        category = _category(_field(e, "object_category", where), f"{where}.object_category")
+        key = goals_key(habitat_scene, category)
+        if key in goals_by_category:
+            goals = goals_by_category[key]
+        else:
+            inline = e.get("goals") or []
+            goals = [_parse_goal(g, f"{where}.goals[{j}]") for j, g in enumerate(inline)]
+        if not goals:
+            raise InputError(f"{where}: no goals for this episode (goals_by_category has no key {key!r})")
+        rot = _vec(_field(e, "start_rotation", where), 4, f"{where}.start_rotation")
+        info_raw = e.get("info") or {}
+        if not isinstance(info_raw, dict):
+            raise InputError(f"{where}.info: expected an object")
+        info = dict(info_raw)
+        sdc = e.get("scene_dataset_config")
+        if sdc not in (None, DEFAULT_SCENE_DATASET_CONFIG):
+            info["scene_dataset_config"] = str(sdc)
+        scene_id = from_habitat_scene_id(habitat_scene)
+        episode_id = str(_field(e, "episode_id", where))
+        if (scene_id, episode_id) in seen:
+            episode_id = f"{episode_id}#{i}"
+        seen.add((scene_id, episode_id))
+        episodes.append(
+            Episode(
+                episode_id=episode_id,
+                scene_id=scene_id,
+                start_position=_world_position(_field(e, "start_position", where), f"{where}.start_position"),
+                start_yaw=habitat_quat_to_yaw(rot),
+                object_category=category,
+                goals=goals,
+                info=info,
+            )
+        )
+    return episodes
+
+
+def _find_index_file(path: Path, split: str | None) -> Path:
+    if path.is_file():
+        return path
+    if not path.is_dir():
+        raise InputError(f"{path}: no such dataset file or folder")
+    if split is not None:
+        for cand in (path / split / f"{split}.json.gz", path / f"{split}.json.gz"):
+            if cand.is_file():
+                return cand
+        raise InputError(f"{path}: no {split}/{split}.json.gz or {split}.json.gz in this dataset folder")
+    own = path / f"{path.name}.json.gz"
+    if own.is_file():
+        return own
+    found = sorted(p for p in path.glob("*/*.json.gz") if p.name == f"{p.parent.name}.json.gz")
+    found += sorted(p for p in path.glob("*.json.gz"))
+    if len(found) == 1:
+        return found[0]
+    if not found:
+        raise InputError(f"{path}: no Habitat dataset here (expected <split>/<split>.json.gz)")
+    names = ", ".join(str(p.relative_to(path)) for p in found)
+    raise InputError(f"{path}: several datasets here ({names}); choose one with split=...")
+
+
+def read_dataset(path: Path, split: str | None = None) -> list[Episode]:
+    """Episodes of a Habitat ObjectNav dataset (folder or ``.json.gz`` file), in the z-up world frame.
+
+    ``path`` is a dataset folder (holding ``{split}/{split}.json.gz`` or ``{split}.json.gz``), a split
+    folder, or a ``.json.gz`` file. Inline episodes and content shards (``content/*.json.gz``, or where
+    ``content_scenes_path`` says) are both read, shards in sorted order, episodes in file order.
+    Goals come from ``goals_by_category[basename(scene_id)_category]``, falling back on an episode's
+    inline ``goals``.
+    """
+    index = _find_index_file(Path(path), split)
+    data = _load_json(index)
+    seen: set[tuple[str, str]] = set()
+    episodes = _parse_episodes(data, index, seen)
+    pattern = data.get("content_scenes_path", DEFAULT_CONTENT_SCENES_PATH)
+    if not isinstance(pattern, str) or "{scene}" not in pattern:
+        raise InputError(f"{index}: field 'content_scenes_path' must be a string containing '{{scene}}'")
+    # as habitat-lab: shards are read when the folder in front of "{scene}" exists
+    shard_glob = pattern.replace("{data_path}", glob.escape(str(index.parent))).replace("{scene}", "*")
+    for shard in sorted(glob.glob(shard_glob)):
+        episodes.extend(_parse_episodes(_load_json(Path(shard)), Path(shard), seen))
+    if not episodes:
+        raise InputError(f"{index}: the dataset has no episodes (none inline and no content shards)")
+    return episodes
