@@ -10,6 +10,7 @@ from __future__ import annotations
 import colorsys
 import math
 from dataclasses import dataclass
+from typing import TypeVar
 
 import cv2
 import numpy as np
@@ -18,6 +19,7 @@ from numpy.typing import ArrayLike, NDArray
 from conav.core.geometry import MapGeometry
 
 Color = tuple[int, int, int]
+_T = TypeVar("_T", bound=np.generic)
 
 #: First robot colours: red and blue as the paper's Fig. 3 (Agent 0 red, Agent 1 blue), then others
 #: chosen to stay apart from each other and from the map's greys and the frontier highlight.
@@ -102,14 +104,15 @@ def draw_robot(
     cx, cy = float(center_px[0]), float(center_px[1])
     c = (int(round(cx)), int(round(cy)))
     r = max(int(radius_px), 2)
+    tip = (
+        int(round(cx + 2.2 * r * math.cos(yaw_image_angle))),
+        int(round(cy - 2.2 * r * math.sin(yaw_image_angle))),
+    )
+    tw = max(2, r // 2)
+    cv2.line(img, c, tip, (255, 255, 255), thickness=tw + 2, lineType=cv2.LINE_AA)
+    cv2.line(img, c, tip, color, thickness=tw, lineType=cv2.LINE_AA)
     cv2.circle(img, c, r + 1, (255, 255, 255), thickness=-1, lineType=cv2.LINE_AA)
     cv2.circle(img, c, r, color, thickness=-1, lineType=cv2.LINE_AA)
-    tip = (
-        int(round(cx + 2.0 * r * math.cos(yaw_image_angle))),
-        int(round(cy - 2.0 * r * math.sin(yaw_image_angle))),
-    )
-    cv2.line(img, c, tip, (255, 255, 255), thickness=max(2, r // 2) + 2, lineType=cv2.LINE_AA)
-    cv2.line(img, c, tip, color, thickness=max(2, r // 2), lineType=cv2.LINE_AA)
     if label:
         draw_label(img, label, (c[0] + r + 2, c[1] - r - 2), color, label_scale)
 
@@ -146,7 +149,7 @@ def draw_scale_bar(
     draw_label(img, text, (x0, y - 8 - h - base - 4), color, 0.4)
 
 
-def to_north_up(array: NDArray[np.generic]) -> NDArray[np.generic]:
+def to_north_up(array: NDArray[_T]) -> NDArray[_T]:
     """The map-frame array (row 0 = south) flipped so that row 0 is north, as humans read maps."""
     return np.flipud(array)
 
@@ -194,7 +197,7 @@ class MapView:
         fr = (np.asarray(y, dtype=np.float64).ravel() - g.origin_y) / g.resolution
         return np.stack([(fc - c0) * s - 0.5, (r1 - fr) * s - 0.5], axis=1)
 
-    def extract(self, layer: NDArray[np.generic]) -> NDArray[np.generic]:
+    def extract(self, layer: NDArray[_T]) -> NDArray[_T]:
         """The cropped map-frame layer, north-up, at one pixel per cell (a view, no copy)."""
         r0, r1, c0, c1 = self.crop
         return np.flipud(layer[r0:r1, c0:c1])
