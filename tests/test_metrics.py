@@ -182,22 +182,24 @@ def test_bad_inputs_raise() -> None:
 
 
 def test_classify_failure() -> None:
-    kw: dict = {"stop_robot": None, "stop_distance": None, "initial_distance": 4.0, "saw_target": False}
+    kw: dict = {"stop_robot": None, "stop_distance": None, "initial_distance": 4.0}
     assert classify_failure(success=1, **{**kw, "stop_robot": 0, "stop_distance": 0.05}) is None
     assert classify_failure(success=0, **kw) == "timeout_never_saw_target"
-    assert classify_failure(success=0, **{**kw, "saw_target": True}) == "timeout_saw_target"
-    assert classify_failure(success=0, **{**kw, "saw_target": True}, stuck=True) == "stuck"
-    assert classify_failure(success=0, **{**kw, "stop_robot": 1, "stop_distance": 0.15}) == (
-        "stop_outside_radius"
-    )
-    assert classify_failure(success=0, **{**kw, "stop_robot": 1, "stop_distance": 3.0}) == "false_stop"
-    assert classify_failure(success=0, **{**kw, "stop_robot": 1, "stop_distance": INF}) == "false_stop"
+    assert classify_failure(success=0, **kw, target_seen=True) == "timeout_unconfirmed_target"
+    assert classify_failure(success=0, **kw, target_seen=True, target_confirmed=True) == "timeout_saw_target"
+    assert classify_failure(success=0, **kw, target_confirmed=True, stuck_events=2) == "timeout_saw_target"
+    assert classify_failure(success=0, **kw, target_confirmed=True, stuck_events=3) == "stuck"
+    assert classify_failure(success=0, **kw, steps=500, max_steps=500) == "timeout_never_saw_target"
+    assert classify_failure(success=0, **kw, steps=120, max_steps=500) == "ended_early"
+    stopped = {**kw, "stop_robot": 1}
+    assert classify_failure(success=0, **{**stopped, "stop_distance": 0.15}) == "stop_outside_radius"
+    assert classify_failure(success=0, **{**stopped, "stop_distance": 3.0}) == "false_stop"
+    assert classify_failure(success=0, **{**stopped, "stop_distance": INF}) == "false_stop"
+    # a stop is a stop even when the robots were stuck before
+    assert classify_failure(success=0, **{**stopped, "stop_distance": 3.0}, stuck_events=9) == "false_stop"
     assert classify_failure(success=0, **{**kw, "initial_distance": INF}) == "unreachable_goal"
-    assert classify_failure(success=0, **{**kw, "initial_distance": None, "stop_robot": 0}) == (
-        "unreachable_goal"
-    )
-    for c in ("stuck", "false_stop", "timeout_saw_target"):
-        assert c in FAILURE_CLASSES
+    assert classify_failure(success=0, **{**stopped, "initial_distance": None}) == "unreachable_goal"
+    assert len(set(FAILURE_CLASSES)) == len(FAILURE_CLASSES) == 8
 
 
 def test_path_length() -> None:

@@ -36,12 +36,17 @@ from numpy.typing import ArrayLike
 #: a stop closer than this (but outside the success radius) is "stop_outside_radius", not a false stop
 DEFAULT_NEAR_DISTANCE = 1.0
 
+#: an episode nobody stopped in, with at least this many stuck events, failed because robots were stuck
+DEFAULT_STUCK_THRESHOLD = 3
+
 FAILURE_CLASSES: tuple[str, ...] = (
     "unreachable_goal",
     "stop_outside_radius",
     "false_stop",
+    "ended_early",
     "stuck",
     "timeout_saw_target",
+    "timeout_unconfirmed_target",
     "timeout_never_saw_target",
 )
 
@@ -164,9 +169,13 @@ def classify_failure(
     stop_robot: int | None,
     stop_distance: float | None,
     initial_distance: float | None,
-    saw_target: bool,
-    stuck: bool = False,
+    target_seen: bool = False,
+    target_confirmed: bool = False,
+    stuck_events: int = 0,
+    steps: int | None = None,
+    max_steps: int | None = None,
     near_distance: float = DEFAULT_NEAR_DISTANCE,
+    stuck_threshold: int = DEFAULT_STUCK_THRESHOLD,
 ) -> str | None:
     """Why an episode failed, one of :data:`FAILURE_CLASSES`; None on success.
 
@@ -174,24 +183,30 @@ def classify_failure(
     ``unreachable_goal`` (d0 None or not finite: no robot could have succeeded);
     ``stop_outside_radius`` (a robot stopped within ``near_distance`` of a view point but not within the
     success radius: it found the right object and stopped short, the 0.1 m vs 0.2 m radius question);
-    ``false_stop`` (stopped farther away, or where the goal is unreachable from: a wrong object or a
-    false detection); ``stuck`` (nobody stopped and the caller reports the team stuck at the end);
-    ``timeout_saw_target`` (nobody stopped although the team had confirmed a target of the goal
-    category: it saw but did not reach it); ``timeout_never_saw_target`` (nobody stopped and the target
-    was never confirmed: an exploration failure).
+    ``false_stop`` (stopped farther away, or somewhere the goal cannot be reached from: a wrong object
+    or a false detection);
+    then, nobody stopped: ``ended_early`` (the episode ended before ``max_steps``, when both are given);
+    ``stuck`` (the robots reported at least ``stuck_threshold`` stuck events);
+    ``timeout_saw_target`` (a target was confirmed but nobody reached it and stopped);
+    ``timeout_unconfirmed_target`` (target detections never gathered enough support: a detection
+    failure); ``timeout_never_saw_target`` (never detected: an exploration failure).
     """
     if success:
         return None
     if not _finite(initial_distance):
         return "unreachable_goal"
     if stop_robot is not None:
-        if _finite(stop_distance) and stop_distance is not None and stop_distance < near_distance:
+        if stop_distance is not None and _finite(stop_distance) and stop_distance < near_distance:
             return "stop_outside_radius"
         return "false_stop"
-    if stuck:
+    if steps is not None and max_steps is not None and steps < max_steps:
+        return "ended_early"
+    if stuck_events >= stuck_threshold:
         return "stuck"
-    if saw_target:
+    if target_confirmed:
         return "timeout_saw_target"
+    if target_seen:
+        return "timeout_unconfirmed_target"
     return "timeout_never_saw_target"
 
 
