@@ -107,6 +107,7 @@ class DistanceField:
     values: NDArray[np.float64]
     box: Box
     shape: tuple[int, int]
+    resolution: float
 
     def at(self, rows: ArrayLike, cols: ArrayLike) -> NDArray[np.float64]:
         """Distances at cells (any shape); ``inf`` outside the crop or the grid."""
@@ -155,7 +156,7 @@ def compute_field(
     src = src[inside]
     values = np.full((r1 - r0, c1 - c0), np.inf)
     if len(src) == 0 or values.size == 0:
-        return DistanceField(values, (r0, r1, c0, c1), shape)
+        return DistanceField(values, (r0, r1, c0, c1), shape, resolution)
     free = traversible[r0:r1, c0:c1].copy()
     sr, sc = src[:, 0] - r0, src[:, 1] - c0
     free[sr, sc] = True
@@ -163,7 +164,7 @@ def compute_field(
     phi[sr, sc] = 0.0
     if free.all() and len(src) == free.size:
         values[:] = 0.0
-        return DistanceField(values, (r0, r1, c0, c1), shape)
+        return DistanceField(values, (r0, r1, c0, c1), shape, resolution)
     kwargs = {} if max_dist is None else {"narrow": float(max_dist)}
     dist = skfmm.distance(np.ma.MaskedArray(phi, ~free), dx=resolution, order=1, **kwargs)
     if np.ma.isMaskedArray(dist):
@@ -172,7 +173,7 @@ def compute_field(
         values = np.asarray(dist, dtype=np.float64)
     values[~free] = np.inf
     values[sr, sc] = 0.0
-    return DistanceField(values, (r0, r1, c0, c1), shape)
+    return DistanceField(values, (r0, r1, c0, c1), shape, resolution)
 
 
 def distance_from(

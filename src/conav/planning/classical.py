@@ -1,0 +1,433 @@
+"""Classical global planners: frontier-to-robot assignment without a VLM (the paper's baselines and more).
+
+Registered names (``PlannerConfig.name``):
+
+- ``greedy``: repeatedly the globally closest (robot, frontier) pair among the robots and frontiers not
+  assigned yet, by geodesic distance. Equivalently, each robot in turn (the one with the smallest distance
+  to any free frontier first) takes its nearest unassigned frontier.
+- ``cost_utility``: score ``S = U - lambda * C`` with ``C`` the geodesic distance (m) and ``U`` the
+  frontier's length in metres (``size * resolution``), ``lambda = PlannerConfig.cu_lambda``; assigned with
+  the same greedy de-confliction on the scores. ``options["cu_utility"] = "normalised"`` uses
+  ``U = size / max size`` and ``C = distance / max finite distance`` instead (both in [0, 1]).
+- ``hungarian``: the joint assignment maximising the summed cost-utility scores
+  (``scipy.optimize.linear_sum_assignment``).
+- ``nearest``: each robot takes its nearest frontier, with no coordination (robots may share one), as
+  the authors' ROS code does.
+- ``random``: the paper's "random sample on map": each robot's goal is drawn uniformly from the
+  traversible cells of the whole map (known or unknown) connected to the robot; it is kept until the
+  robot reaches it, gets stuck, or the periodic replanning. ``random_explored`` draws from explored free
+  space only (``options["random_region"]`` selects "map" or "explored" for ``random``).
+
+Fallbacks (reported in ``Assignment.info["fallback"]``, per robot in ``info["robot_fallback"]``):
+with fewer reachable frontiers than robots, the robots left over share their best frontier
+("shared_frontier"): a frontier is still the only place where something new can be seen. A robot that
+reaches no frontier at all gets a goal sampled in reachable explored free space, away from the other
+robots and their goals ("sample", ``kind="sample"``). Unreachable frontiers (infinite geodesic distance)
+are never chosen.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import linear_sum_assignment
+
+from conav.core.config import TeamConfig
+from conav.core.errors import InputError
+from conav.core.interfaces import (
+    Assignment,
+    Frontier,
+    GlobalPlanner,
+    Goal,
+    MapSnapshot,
+    PlanningContext,
+)
+from conav.planning.geodesic import (
+    DistanceField,
+    FieldCache,
+    crop_box,
+    open_around,
+    radius_cells,
+)
+from conav.planning.registry import PLANNERS
+
+#: a sampled fallback goal should be at least this far (m) from the robot itself ...
+SAMPLE_MIN_TRAVEL = 1.0
+#: ... and from the other robots and the goals given out already
+SAMPLE_MIN_SEPARATION = 1.5
+#: a stuck robot is not sent back to a frontier within this distance (m) of the goal it was stuck on
+STUCK_AVOID_RADIUS = 0.5
+
+
+# --------------------------------------------------------------------------- assignment
+def assign_by_scores(scores: NDArray[np.float64], method: str = "greedy") -> list[int | None]:
+    """Distinct columns (frontiers) for the rows (robots) of a score matrix; higher is better.
+
+    ``-inf`` (or NaN) marks an infeasible pair, never chosen. ``method``:
+    ``"greedy"``: repeatedly take the best remaining (row, column) pair (ties: lowest row, then column);
+    ``"optimal"``: the assignment with the most feasible pairs and, among those, the largest total score.
+    Rows left without a column (fewer feasible columns than rows) get ``None``.
+    """
+    s = np.where(np.isnan(scores), -np.inf, np.asarray(scores, dtype=np.float64))
+    if s.ndim != 2:
+        raise ValueError("scores must be a (robots, frontiers) matrix")
+    rows, cols = s.shape
+    out: list[int | None] = [None] * rows
+    if rows == 0 or cols == 0:
+        return out
+    feasible = np.isfinite(s)
+    if method == "greedy":
+        work = s.copy()
+        for _ in range(min(rows, cols)):
+            flat = int(np.argmax(work))
+            r, c = divmod(flat, cols)
+            if not np.isfinite(work[r, c]):
+                break
+            out[r] = c
+            work[r, :] = -np.inf
+            work[:, c] = -np.inf
+        return out
+    if method == "optimal":
+        if not feasible.any():
+            return out
+        finite = s[feasible]
+        spread = float(finite.max() - finite.min()) + 1.0
+        # an infeasible pair costs more than any difference in feasible totals: most feasible pairs first
+        penalty = float(finite.min()) - spread * (min(rows, cols) + 1)
+        rr, cc = linear_sum_assignment(np.where(feasible, s, penalty), maximize=True)
+        for r, c in zip(rr, cc, strict=True):
+            if feasible[r, c]:
+                out[int(r)] = int(c)
+        return out
+    raise ValueError(f"unknown assignment method {method!r}")
+
+
+# --------------------------------------------------------------------------- geodesic costs
+def robot_fields(
+    ctx: PlanningContext, cache: FieldCache, open_radius: int, include: Sequence[tuple[int, int]] = ()
+) -> list[DistanceField]:
+    """One geodesic distance field per robot, from its cell, over ``ctx.traversible``."""
+    snap = ctx.map
+    geo = snap.geometry
+    fields = []
+    for robot in ctx.robots:
+        cell = geo.pose_cell(robot.pose)
+        trav = open_around(ctx.traversible, snap.obstacle, cell, open_radius)
+        box = crop_box(geo.shape, snap.known_bbox, include=[cell, *include])
+        fields.append(cache.get(trav, cell, geo.resolution, box))
+    return fields
+
+
+def frontier_costs(
+    fields: Sequence[DistanceField], frontiers: Sequence[Frontier], window: int
+) -> NDArray[np.float64]:
+    """(robots, frontiers) geodesic distances (m) to each frontier's target cell, ``inf`` if unreachable.
+
+    A target cell may lie in an inflated obstacle margin: the cost is the smallest geodesic distance to a
+    reachable cell within ``window`` cells of it plus that cell's straight-line offset from the target
+    (for a reachable target this is its own distance, up to the FMM's discretisation).
+    """
+    out = np.full((len(fields), len(frontiers)), np.inf)
+    if not frontiers:
+        return out
+    targets = np.array([f.target_cell for f in frontiers], dtype=np.int64)
+    d = np.arange(-window, window + 1)
+    dr, dc = np.meshgrid(d, d, indexing="ij")
+    rows = targets[:, 0, None] + dr.ravel()[None, :]
+    cols = targets[:, 1, None] + dc.ravel()[None, :]
+    offset = np.hypot(dr, dc).ravel()[None, :]
+    for i, field in enumerate(fields):
+        out[i] = (field.at(rows, cols) + offset * field.resolution).min(axis=1)
+    return out
+
+
+def sample_explored(
+    snap: MapSnapshot,
+    field: DistanceField,
+    rng: np.random.Generator,
+    away_from: Sequence[tuple[float, float]] = (),
+) -> Goal:
+    """A goal drawn uniformly in reachable explored free space, preferably away from ``away_from`` points.
+
+    Falls back to any reachable cell (unknown included), then to the robot's own cell ("hold").
+    """
+    r0, r1, c0, c1 = field.box
+    reach = np.isfinite(field.values)
+    free = snap.explored[r0:r1, c0:c1] & ~snap.obstacle[r0:r1, c0:c1] & reach
+    far = free & (field.values >= SAMPLE_MIN_TRAVEL)
+    geo = snap.geometry
+    for pool in (far, free, reach & (field.values >= SAMPLE_MIN_TRAVEL), reach):
+        rr, cc = np.nonzero(pool)
+        if len(rr) == 0:
+            continue
+        if away_from:
+            x, y = geo.cell_to_world(rr + r0, cc + c0)
+            pts = np.asarray(away_from, dtype=np.float64)
+            d2 = (x[:, None] - pts[None, :, 0]) ** 2 + (y[:, None] - pts[None, :, 1]) ** 2
+            ok = d2.min(axis=1) >= SAMPLE_MIN_SEPARATION**2
+            if ok.any():
+                rr, cc = rr[ok], cc[ok]
+        k = int(rng.integers(len(rr)))
+        x, y = geo.cell_to_world(rr[k] + r0, cc[k] + c0)
+        return Goal((float(x), float(y)), kind="sample")
+    src = np.argwhere(field.values == 0.0)
+    rr_, cc_ = (src[0] + (r0, c0)) if len(src) else (0, 0)
+    x, y = geo.cell_to_world(rr_, cc_)
+    return Goal((float(x), float(y)), kind="hold")
+
+
+def _fallback_summary(reasons: dict[int, str]) -> str | None:
+    if not reasons:
+        return None
+    return ",".join(sorted(set(reasons.values())))
+
+
+# --------------------------------------------------------------------------- planners
+class FrontierPlanner(GlobalPlanner):
+    """Scores every (robot, frontier) pair and assigns distinct frontiers (subclasses define the scores)."""
+
+    name = "frontier"
+    #: "greedy", "optimal" or "independent" (no de-confliction)
+    method = "greedy"
+
+    def __init__(self, config: TeamConfig) -> None:
+        self.config = config
+        res = config.map.resolution
+        self.open_radius = radius_cells(config.local.inflation_radius, res)
+        self.window = self.open_radius + 1
+        self.cache = FieldCache(capacity=max(4, 2 * config.robots))
+
+    def reset(self, num_robots: int, rng: np.random.Generator) -> None:
+        self.cache.clear()
+
+    def scores(self, costs: NDArray[np.float64], ctx: PlanningContext) -> NDArray[np.float64]:
+        """Higher is better; ``-inf`` where the frontier is unreachable."""
+        return -costs
+
+    def assign(self, ctx: PlanningContext) -> Assignment:
+        frontiers = list(ctx.frontiers)
+        fields = robot_fields(ctx, self.cache, self.open_radius, [f.target_cell for f in frontiers])
+        costs = frontier_costs(fields, frontiers, self.window)
+        scores = self.scores(costs, ctx)
+        scores = np.where(np.isfinite(costs), scores, -np.inf)
+        scores = _avoid_stuck_goals(scores, frontiers, ctx)
+        if self.method == "independent":
+            chosen: list[int | None] = [
+                int(np.argmax(row)) if np.isfinite(row).any() else None for row in scores
+            ]
+        else:
+            chosen = assign_by_scores(scores, self.method)
+        reasons: dict[int, str] = {}
+        for i, c in enumerate(chosen):
+            if c is None and np.isfinite(scores[i]).any():
+                chosen[i] = int(np.argmax(scores[i]))
+                reasons[i] = "shared_frontier"
+        goals: list[Goal | None] = [None] * len(ctx.robots)
+        for i, c in enumerate(chosen):
+            if c is not None:
+                f = frontiers[c]
+                goals[i] = Goal(f.target_xy, kind="frontier", frontier_id=f.id)
+        for i, goal in enumerate(goals):
+            if goal is None:
+                away = [(r.pose.x, r.pose.y) for j, r in enumerate(ctx.robots) if j != i]
+                away += [g.xy for g in goals if g is not None]
+                goals[i] = sample_explored(ctx.map, fields[i], ctx.rng, away)
+                reasons[i] = "no_frontiers" if not frontiers else "no_reachable_frontier"
+        final = [g for g in goals if g is not None]
+        info: dict[str, object] = {
+            "planner": self.name,
+            "frontier_ids": [None if c is None else frontiers[c].id for c in chosen],
+            "costs_m": [[_round(v) for v in row] for row in costs],
+        }
+        if reasons:
+            info["fallback"] = _fallback_summary(reasons)
+            info["robot_fallback"] = {f"robot_{i}": r for i, r in sorted(reasons.items())}
+        return Assignment(final, info)
+
+
+def _round(v: float) -> float | None:
+    return None if not math.isfinite(v) else round(float(v), 3)
+
+
+def _avoid_stuck_goals(
+    scores: NDArray[np.float64], frontiers: Sequence[Frontier], ctx: PlanningContext
+) -> NDArray[np.float64]:
+    """A stuck robot does not get the frontier it was stuck on again, if it has another option."""
+    out = scores.copy()
+    for i, robot in enumerate(ctx.robots):
+        goal = robot.goal
+        if not robot.stuck or goal is None or goal.kind != "frontier" or not frontiers:
+            continue
+        t = np.array([f.target_xy for f in frontiers])
+        near = np.hypot(t[:, 0] - goal.xy[0], t[:, 1] - goal.xy[1]) < STUCK_AVOID_RADIUS
+        if (np.isfinite(out[i]) & ~near).any():
+            out[i, near] = -np.inf
+    return out
+
+
+class GreedyPlanner(FrontierPlanner):
+    name = "greedy"
+    method = "greedy"
+
+
+class NearestPlanner(FrontierPlanner):
+    name = "nearest"
+    method = "independent"
+
+
+class CostUtilityPlanner(FrontierPlanner):
+    name = "cost_utility"
+    method = "greedy"
+
+    def __init__(self, config: TeamConfig) -> None:
+        super().__init__(config)
+        self.lam = float(config.planner.cu_lambda)
+        self.utility = str(config.planner.options.get("cu_utility", "length"))
+        if self.utility not in ("length", "normalised"):
+            raise InputError(
+                f"planner.options.cu_utility: expected 'length' or 'normalised', got {self.utility!r}"
+            )
+
+    def scores(self, costs: NDArray[np.float64], ctx: PlanningContext) -> NDArray[np.float64]:
+        sizes = np.array([f.size for f in ctx.frontiers], dtype=np.float64)
+        if self.utility == "length":
+            utility = sizes * ctx.map.geometry.resolution
+            cost = costs
+        else:
+            utility = sizes / max(1.0, float(sizes.max(initial=0.0)))
+            finite = costs[np.isfinite(costs)]
+            cost = costs / max(1e-9, float(finite.max(initial=0.0)))
+        return utility[None, :] - self.lam * cost
+
+
+class HungarianPlanner(CostUtilityPlanner):
+    name = "hungarian"
+    method = "optimal"
+
+
+class RandomPlanner(GlobalPlanner):
+    """Long-term goals sampled uniformly on the map, kept until reached, stuck or periodic replanning."""
+
+    name = "random"
+
+    def __init__(self, config: TeamConfig, region: str | None = None) -> None:
+        self.config = config
+        self.region = region or str(config.planner.options.get("random_region", "map"))
+        if self.region not in ("map", "explored"):
+            raise InputError(
+                f"planner.options.random_region: expected 'map' or 'explored', got {self.region!r}"
+            )
+        self.open_radius = radius_cells(config.local.inflation_radius, config.map.resolution)
+        self.goal_radius = config.local.goal_radius
+        self.cache = FieldCache(capacity=max(4, 2 * config.robots))
+
+    def reset(self, num_robots: int, rng: np.random.Generator) -> None:
+        self.cache.clear()
+
+    def _keep(self, ctx: PlanningContext, i: int) -> Goal | None:
+        prev = ctx.previous
+        if prev is None or i >= len(prev.goals) or ctx.events & {"start", "periodic"}:
+            return None
+        goal = prev.goals[i]
+        robot = ctx.robots[i]
+        if goal.kind != "sample" or robot.reached_goal or robot.stuck:
+            return None
+        if "stuck" in ctx.events and not any(r.stuck for r in ctx.robots):
+            return None  # someone is stuck but we cannot tell who: draw again for everyone
+        if math.hypot(robot.pose.x - goal.xy[0], robot.pose.y - goal.xy[1]) <= self.goal_radius:
+            return None
+        return goal
+
+    def assign(self, ctx: PlanningContext) -> Assignment:
+        snap = ctx.map
+        geo = snap.geometry
+        goals: list[Goal] = []
+        kept: list[int] = []
+        reasons: dict[int, str] = {}
+        for i, robot in enumerate(ctx.robots):
+            keep = self._keep(ctx, i)
+            if keep is not None:
+                goals.append(keep)
+                kept.append(i)
+                continue
+            cell = geo.pose_cell(robot.pose)
+            trav = open_around(ctx.traversible, snap.obstacle, cell, self.open_radius)
+            if self.region == "map":
+                goal = _sample_connected(trav, cell, snap, ctx.rng)
+            else:
+                box = crop_box(geo.shape, snap.known_bbox, include=[cell])
+                field = self.cache.get(trav, cell, geo.resolution, box)
+                goal = sample_explored(snap, field, ctx.rng)
+            if goal.kind != "sample":
+                reasons[i] = "nothing_reachable"
+            goals.append(goal)
+        info: dict[str, object] = {"planner": self.name, "region": self.region, "kept": kept}
+        if reasons:
+            info["fallback"] = _fallback_summary(reasons)
+            info["robot_fallback"] = {f"robot_{i}": r for i, r in sorted(reasons.items())}
+        return Assignment(goals, info)
+
+
+def _sample_connected(
+    trav: NDArray[np.bool_], cell: tuple[int, int], snap: MapSnapshot, rng: np.random.Generator
+) -> Goal:
+    """A cell drawn uniformly among the traversible cells 8-connected to ``cell`` (the whole map)."""
+    _, labels = cv2.connectedComponents(trav.view(np.uint8), connectivity=8)
+    flat = np.flatnonzero(labels.ravel() == labels[cell])
+    geo = snap.geometry
+    if len(flat) <= 1:
+        x, y = geo.cell_to_world(cell[0], cell[1])
+        return Goal((float(x), float(y)), kind="hold")
+    k = int(flat[int(rng.integers(len(flat)))])
+    x, y = geo.cell_to_world(k // trav.shape[1], k % trav.shape[1])
+    return Goal((float(x), float(y)), kind="sample")
+
+
+@PLANNERS.register("greedy")
+def _greedy(config: TeamConfig) -> GlobalPlanner:
+    return GreedyPlanner(config)
+
+
+@PLANNERS.register("nearest")
+def _nearest(config: TeamConfig) -> GlobalPlanner:
+    return NearestPlanner(config)
+
+
+@PLANNERS.register("cost_utility")
+def _cost_utility(config: TeamConfig) -> GlobalPlanner:
+    return CostUtilityPlanner(config)
+
+
+@PLANNERS.register("hungarian")
+def _hungarian(config: TeamConfig) -> GlobalPlanner:
+    return HungarianPlanner(config)
+
+
+@PLANNERS.register("random")
+def _random(config: TeamConfig) -> GlobalPlanner:
+    return RandomPlanner(config)
+
+
+@PLANNERS.register("random_explored")
+def _random_explored(config: TeamConfig) -> GlobalPlanner:
+    planner = RandomPlanner(config, region="explored")
+    planner.name = "random_explored"
+    return planner
+
+
+__all__ = [
+    "CostUtilityPlanner",
+    "FrontierPlanner",
+    "GreedyPlanner",
+    "HungarianPlanner",
+    "NearestPlanner",
+    "RandomPlanner",
+    "assign_by_scores",
+    "frontier_costs",
+    "robot_fields",
+    "sample_explored",
+]
