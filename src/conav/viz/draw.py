@@ -96,7 +96,7 @@ def draw_robot(
     radius_px: int = 6,
     label_scale: float = 0.4,
 ) -> None:
-    """A filled circle with a white rim, a heading tick and an optional label (e.g. "R0") beside it.
+    """A filled circle with a white rim, a heading tick and an optional label (e.g. "R0") behind it.
 
     ``yaw_image_angle`` is counter-clockwise from the image's +x axis as seen on screen; in a north-up
     map image that is the robot's world yaw.
@@ -114,7 +114,12 @@ def draw_robot(
     cv2.circle(img, c, r + 1, (255, 255, 255), thickness=-1, lineType=cv2.LINE_AA)
     cv2.circle(img, c, r, color, thickness=-1, lineType=cv2.LINE_AA)
     if label:
-        draw_label(img, label, (c[0] + r + 2, c[1] - r - 2), color, label_scale)
+        # Opposite the heading tick, so the label never hides it.
+        w, h, base = text_size(label, label_scale)
+        lx = cx - (2.0 * r + w / 2 + 2) * math.cos(yaw_image_angle)
+        ly = cy + (2.0 * r + h / 2 + 2) * math.sin(yaw_image_angle)
+        org = (int(round(lx - w / 2 - 2)), int(round(ly - (h + base) / 2 - 2)))
+        draw_label(img, label, org, color, label_scale)
 
 
 def draw_marker_x(
