@@ -244,7 +244,7 @@ def render_topview(
     draw_scale_bar(img, view.metres_per_px, 1.0)
     if not title:
         return img
-    return _with_title(img, _title_text(step, target_category, targets, extra_title))
+    return add_title(img, _title_text(step, target_category, targets, extra_title))
 
 
 def _draw_target(img: NDArray[np.uint8], view: MapView, t: TargetObject) -> None:
@@ -271,7 +271,7 @@ def _title_text(step: int, category: str, targets: Sequence[TargetObject], extra
     return "  |  ".join(parts)
 
 
-def _with_title(img: NDArray[np.uint8], text: str) -> NDArray[np.uint8]:
+def add_title(img: NDArray[np.uint8], text: str) -> NDArray[np.uint8]:
     """``img`` with a dark title strip above it; the text is shrunk to fit the width."""
     scale = 0.5
     w, _, _ = text_size(text, scale)
