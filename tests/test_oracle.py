@@ -109,7 +109,7 @@ def test_misses_are_seeded() -> None:
     assert a == b
     assert run_frames(4, cfg) != a
     counts = [len(f) for f in a]
-    assert 0 < min(counts) and max(counts) < 40  # some seen, some missed
+    assert min(counts) > 0 and max(counts) < 40  # some seen, some missed
     assert all(len(f) == 0 for f in run_frames(3, PerceptionConfig(miss_rate=1.0)))
     assert all(len(f) == 40 for f in run_frames(3, PerceptionConfig(miss_rate=0.0)))
 
