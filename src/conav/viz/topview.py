@@ -278,7 +278,7 @@ def add_title(img: NDArray[np.uint8], text: str) -> NDArray[np.uint8]:
     while w > img.shape[1] - 8 and scale > 0.3:
         scale -= 0.05
         w, _, _ = text_size(text, scale)
-    _, h, base = text_size(text, scale)
+    _, h, base = text_size("Step", 0.5)  # same strip height whatever the text, for steady videos
     bar = h + base + 10
     out = np.empty((img.shape[0] + bar, img.shape[1], 3), dtype=np.uint8)
     out[:bar] = TITLE_BG
