@@ -190,9 +190,15 @@ def test_goal_line_in_robot_colour() -> None:
     img = plain(snap, robot_poses=[pose], goals=[goal])
     none = plain(snap, robot_poses=[pose], goals=[None])
     view = MapView.full(snap.geometry, 2)
-    x, y = np.rint(view.world_to_px([0.0], [0.0])[0]).astype(int)  # midway along the line
-    assert colour_mask(img[y - 2 : y + 3, x - 2 : x + 3], color, tol=60).any()
-    assert not colour_mask(none[y - 2 : y + 3, x - 2 : x + 3], color, tol=60).any()
+    t = np.linspace(0.2, 0.8, 40)  # points along the (dashed) line, away from the robot and the goal
+    px = np.rint(view.world_to_px(-2.0 + 4.0 * t, -2.0 + 4.0 * t)).astype(int)
+
+    def hits(im: np.ndarray) -> int:
+        m = colour_mask(im, color, tol=60)
+        return sum(bool(m[y - 1 : y + 2, x - 1 : x + 2].any()) for x, y in px)
+
+    assert 12 <= hits(img) < 40  # dashed: on the line, with gaps
+    assert hits(none) == 0
 
 
 def test_target_highlighted_and_title_changes() -> None:
@@ -237,6 +243,9 @@ def test_crop_boxes() -> None:
     snap = make_snapshot()
     g = snap.geometry
     r0, r1, c0, c1 = auto_crop(snap, [(4.8, 4.8)], margin_cells=5)
+    no_bbox = make_snapshot()
+    no_bbox.known_bbox = None  # falls back to the explored layer's extent
+    assert auto_crop(no_bbox, [(4.8, 4.8)], margin_cells=5) == (r0, r1, c0, c1)
     assert r1 == N and c1 == N and r0 <= 35 and c0 <= 35
     box = crop_box_for_world_bounds(g, -3.0, -3.0, 3.0, 3.0, margin_m=0.0)
     assert box == (40, 161, 40, 161)

@@ -132,6 +132,27 @@ def draw_marker_x(
     cv2.line(img, (x - s, y + s), (x + s, y - s), color, thickness, cv2.LINE_AA)
 
 
+def draw_dashed_line(
+    img: NDArray[np.uint8],
+    a: tuple[float, float],
+    b: tuple[float, float],
+    color: Color,
+    thickness: int = 1,
+    dash_px: int = 8,
+) -> None:
+    """A dashed line from ``a`` to ``b`` (dashes and gaps of ``dash_px``), e.g. a robot's assigned goal."""
+    ax, ay, bx, by = float(a[0]), float(a[1]), float(b[0]), float(b[1])
+    length = math.hypot(bx - ax, by - ay)
+    n = max(1, int(length // (2 * dash_px)) + 1)
+    t0 = np.arange(n) * (2.0 * dash_px) / max(length, 1e-9)
+    t1 = np.minimum(t0 + dash_px / max(length, 1e-9), 1.0)
+    keep = t0 < 1.0
+    p0 = np.stack([ax + (bx - ax) * t0[keep], ay + (by - ay) * t0[keep]], axis=1)
+    p1 = np.stack([ax + (bx - ax) * t1[keep], ay + (by - ay) * t1[keep]], axis=1)
+    segs = np.rint(np.stack([p0, p1], axis=1)).astype(np.int32)
+    cv2.polylines(img, list(segs), False, color, thickness, cv2.LINE_AA)
+
+
 def draw_scale_bar(
     img: NDArray[np.uint8],
     metres_per_px: float,

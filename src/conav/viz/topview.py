@@ -18,6 +18,7 @@ from conav.core.types import Pose
 from conav.viz.draw import (
     Color,
     MapView,
+    draw_dashed_line,
     draw_label,
     draw_marker_x,
     draw_robot,
@@ -222,7 +223,7 @@ def render_topview(
         gp = view.world_to_px([goal.xy[0]], [goal.xy[1]])[0]
         a = (int(round(robot_px[i, 0])), int(round(robot_px[i, 1])))
         b = (int(round(gp[0])), int(round(gp[1])))
-        cv2.line(img, a, b, cols[i % len(cols)], 1, cv2.LINE_AA)
+        draw_dashed_line(img, a, b, cols[i % len(cols)], lw, dash_px=4 + 2 * view.scale)
         draw_marker_x(img, (gp[0], gp[1]), (255, 255, 255), size_px=3 + view.scale, thickness=lw + 2)
         draw_marker_x(img, (gp[0], gp[1]), cols[i % len(cols)], size_px=3 + view.scale, thickness=lw)
     label_scale = 0.35 + 0.05 * view.scale
