@@ -1,0 +1,193 @@
+"""Chat-completions client for any OpenAI-compatible endpoint (OpenAI, vLLM, Ollama, llama.cpp, ...).
+
+The SDK's own retries are off (``max_retries=0``); this loop retries 429, 5xx, timeouts and connection
+errors with exponential backoff and jitter from a seeded generator, so its behaviour is testable and
+reproducible. JSON response mode is asked for where enabled and dropped for good after a server rejects
+it. The API key is read from the environment variable named in the config and is kept only inside the
+SDK client: it is never logged, cached or returned.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from conav.core.config import VlmConfig
+from conav.core.errors import ConavError, InputError
+
+#: api key sent to local servers that need none (the SDK insists on a value)
+NO_KEY = "EMPTY"
+#: longest wait honoured from a server's Retry-After header
+MAX_RETRY_AFTER_S = 30.0
+
+
+class VlmCallError(ConavError):
+    """A request that failed for good; ``kind``: rate_limit, server, timeout, connection or http."""
+
+    def __init__(self, message: str, kind: str, attempts: int, retryable: bool) -> None:
+        super().__init__(message)
+        self.kind = kind
+        self.attempts = attempts
+        self.retryable = retryable
+
+
+@dataclass(frozen=True)
+class ChatResult:
+    """The assistant's text, token usage and how it was obtained."""
+
+    content: str
+    tokens_in: int
+    tokens_out: int
+    attempts: int
+    latency_s: float
+    json_mode: bool
+    finish_reason: str | None
+    model: str
+
+
+def api_key(config: VlmConfig) -> str | None:
+    """The key from ``config.api_key_env`` (None when unset or empty)."""
+    value = os.environ.get(config.api_key_env, "")
+    return value or None
+
+
+def _classify(exc: Exception) -> tuple[str, bool, float | None]:
+    """(kind, retryable, retry-after seconds) of an SDK exception."""
+    import openai
+
+    if isinstance(exc, openai.APITimeoutError):
+        return "timeout", True, None
+    if isinstance(exc, openai.APIConnectionError):
+        return "connection", True, None
+    if isinstance(exc, openai.APIStatusError):
+        status = exc.status_code
+        retry_after = None
+        try:
+            header = exc.response.headers.get("retry-after")
+            retry_after = float(header) if header is not None else None
+        except (TypeError, ValueError):
+            retry_after = None
+        if status == 429:
+            return "rate_limit", True, retry_after
+        if status >= 500:
+            return "server", True, retry_after
+        return "http", False, None
+    return "other", False, None
+
+
+def _mentions_response_format(exc: Exception) -> bool:
+    import openai
+
+    if not isinstance(exc, openai.APIStatusError) or exc.status_code not in (400, 422):
+        return False
+    text = f"{exc.message} {getattr(exc, 'body', '')}".lower()
+    return "response_format" in text or "json_object" in text or "response format" in text
+
+
+class ChatClient:
+    """One endpoint, one model; ``complete(messages)`` returns a ChatResult or raises VlmCallError."""
+
+    def __init__(
+        self,
+        config: VlmConfig,
+        rng: np.random.Generator,
+        sleep: Callable[[float], None] = time.sleep,
+    ) -> None:
+        import openai
+
+        if config.max_attempts < 1:
+            raise InputError(f"vlm.max_attempts: must be at least 1, got {config.max_attempts}")
+        if config.timeout_s <= 0:
+            raise InputError(f"vlm.timeout_s: must be positive, got {config.timeout_s}")
+        key = api_key(config)
+        if key is None and config.base_url is None:
+            raise InputError(
+                f"vlm: the environment variable {config.api_key_env} is not set; set it to your API key, "
+                "or point vlm.base_url (--vlm-base-url) at a local OpenAI-compatible server"
+            )
+        self.config = config
+        self.rng = rng
+        self.sleep = sleep
+        self.json_mode = config.json_mode
+        self._client = openai.OpenAI(
+            base_url=config.base_url,
+            api_key=key or NO_KEY,
+            timeout=config.timeout_s,
+            max_retries=0,
+        )
+
+    def backoff(self, attempt: int, retry_after: float | None) -> float:
+        """Delay before attempt ``attempt + 1``: backoff_s * 2^(attempt-1) * U(0.5, 1.5), or Retry-After."""
+        delay = self.config.backoff_s * (2.0 ** (attempt - 1)) * float(self.rng.uniform(0.5, 1.5))
+        if retry_after is not None:
+            delay = max(delay, min(retry_after, MAX_RETRY_AFTER_S))
+        return delay
+
+    def _create(self, messages: list[dict[str, Any]]) -> Any:
+        kwargs: dict[str, Any] = {
+            "model": self.config.model,
+            "messages": messages,
+            "temperature": self.config.temperature,
+            "max_tokens": self.config.max_tokens,
+        }
+        if self.json_mode:
+            kwargs["response_format"] = {"type": "json_object"}
+        return self._client.chat.completions.create(**kwargs)
+
+    def complete(self, messages: list[dict[str, Any]]) -> ChatResult:
+        attempts = 0
+        start = time.perf_counter()
+        last: VlmCallError | None = None
+        while attempts < self.config.max_attempts:
+            attempts += 1
+            try:
+                resp = self._create(messages)
+            except Exception as exc:
+                if self.json_mode and _mentions_response_format(exc):
+                    # the server does not know JSON mode: ask again without it (not counted as an attempt)
+                    self.json_mode = False
+                    attempts -= 1
+                    continue
+                kind, retryable, retry_after = _classify(exc)
+                if kind == "other":
+                    raise
+                last = VlmCallError(f"{kind}: {_short(exc)}", kind, attempts, retryable)
+                if not retryable:
+                    raise last from None
+                if attempts < self.config.max_attempts:
+                    self.sleep(self.backoff(attempts, retry_after))
+                continue
+            choice = resp.choices[0] if resp.choices else None
+            content = (choice.message.content if choice is not None else None) or ""
+            usage = getattr(resp, "usage", None)
+            return ChatResult(
+                content=content,
+                tokens_in=int(getattr(usage, "prompt_tokens", 0) or 0),
+                tokens_out=int(getattr(usage, "completion_tokens", 0) or 0),
+                attempts=attempts,
+                latency_s=time.perf_counter() - start,
+                json_mode=self.json_mode,
+                finish_reason=getattr(choice, "finish_reason", None),
+                model=str(getattr(resp, "model", None) or self.config.model),
+            )
+        assert last is not None
+        raise VlmCallError(
+            f"gave up after {attempts} attempts, last error {last}", last.kind, attempts, True
+        ) from None
+
+    def close(self) -> None:
+        self._client.close()
+
+
+def _short(exc: Exception) -> str:
+    """A one-line description of an SDK error (status and message, never the request headers)."""
+    import openai
+
+    if isinstance(exc, openai.APIStatusError):
+        return f"HTTP {exc.status_code} {str(exc.message)[:200]}"
+    return f"{type(exc).__name__}: {str(exc)[:200]}"

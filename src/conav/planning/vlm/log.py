@@ -1,0 +1,54 @@
+"""JSONL log of VLM calls: one line per request (time, latency, tokens, prompt hash, result, fallback).
+
+Records never hold image bytes (images are summarised by size) and are scrubbed of the API key as a last
+line of defence, should a server echo it in an error message.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+from conav.core.errors import InputError
+
+_REDACTED = "<redacted>"
+_MAX_TEXT = 4000
+
+
+def _scrub(value: Any, secrets: tuple[str, ...]) -> Any:
+    if isinstance(value, str):
+        for secret in secrets:
+            value = value.replace(secret, _REDACTED)
+        if value.startswith("data:image"):
+            return f"<image {len(value)} chars>"
+        return value if len(value) <= _MAX_TEXT else value[:_MAX_TEXT] + "..."
+    if isinstance(value, dict):
+        return {str(k): _scrub(v, secrets) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_scrub(v, secrets) for v in value]
+    return value
+
+
+class CallLog:
+    """Appends records to ``path`` (no file when ``path`` is None); safe to use from several threads."""
+
+    def __init__(self, path: str | None, secrets: tuple[str, ...] = ()) -> None:
+        self.path = Path(path) if path else None
+        self.secrets = tuple(s for s in secrets if s and len(s) >= 4)
+        self._lock = threading.Lock()
+        if self.path is not None:
+            try:
+                self.path.parent.mkdir(parents=True, exist_ok=True)
+            except OSError as exc:
+                raise InputError(f"vlm.log_path: cannot create {self.path.parent}: {exc}") from None
+
+    def write(self, record: dict[str, Any]) -> None:
+        if self.path is None:
+            return
+        line = {"time": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), **record}
+        text = json.dumps(_scrub(line, self.secrets), sort_keys=False, default=str)
+        with self._lock, self.path.open("a", encoding="utf-8") as fh:
+            fh.write(text + "\n")

@@ -1,0 +1,199 @@
+"""The textual prompt: fills ``prompt.md`` from a planning context and builds the chat messages.
+
+Text adds what the images show poorly and costs few tokens: robot positions and goals in metres, frontier
+sizes, and geodesic distances from every robot to every frontier (along known free space).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import re
+from collections.abc import Sequence
+from importlib import resources
+from typing import Any
+
+import numpy as np
+
+from conav.core.interfaces import Frontier, PlanningContext, RobotState
+from conav.planning.vlm.visual_prompt import VisualPrompt
+
+_PLACEHOLDER = re.compile(r"\{([a-z_]+)\}")
+_SECTION = re.compile(r"^# (\S+)\s*$", re.MULTILINE)
+_COMMENT = re.compile(r"<!--.*?-->", re.DOTALL)
+Message = dict[str, Any]
+
+#: image detail for the OpenAI API: images are at most 512 px, which "low" keeps at full size (85 tokens)
+IMAGE_DETAIL = "low"
+
+
+@functools.lru_cache(maxsize=1)
+def load_sections() -> dict[str, str]:
+    """The sections of the packaged ``prompt.md`` by name."""
+    text = resources.files("conav.planning.vlm").joinpath("prompt.md").read_text(encoding="utf-8")
+    text = _COMMENT.sub("", text)
+    parts = _SECTION.split(text)
+    sections = {parts[i]: parts[i + 1].strip("\n") for i in range(1, len(parts) - 1, 2)}
+    for needed in ("system", "user", "repair", "map:semantic", "map:obstacle"):
+        if needed not in sections:
+            raise RuntimeError(f"prompt.md has no section '# {needed}'")
+    return sections
+
+
+def fill(template: str, values: dict[str, str]) -> str:
+    """Replace every ``{name}``; a placeholder without a value is an error (no silent blanks)."""
+
+    def sub(m: re.Match[str]) -> str:
+        key = m.group(1)
+        if key not in values:
+            raise KeyError(f"prompt placeholder {{{key}}} has no value")
+        return values[key]
+
+    return _PLACEHOLDER.sub(sub, template)
+
+
+_COMPASS = ("east", "north-east", "north", "north-west", "west", "south-west", "south", "south-east")
+
+
+def compass(yaw: float) -> str:
+    """Heading in words (yaw counter-clockwise from +x = east; the maps are north-up)."""
+    idx = int(round((math.degrees(yaw) % 360.0) / 45.0)) % 8
+    return _COMPASS[idx]
+
+
+def robot_distances(ctx: PlanningContext, frontiers: Sequence[Frontier]) -> np.ndarray:
+    """(robots, frontiers) path lengths in metres on ``ctx.traversible``; ``inf`` where no path is known."""
+    from conav.planning.geodesic import compute_field, crop_box
+
+    g = ctx.map.geometry
+    out = np.full((len(ctx.robots), len(frontiers)), np.inf)
+    if not frontiers:
+        return out
+    targets = np.array([f.target_cell for f in frontiers], dtype=np.int64)
+    for i, robot in enumerate(ctx.robots):
+        cell = g.pose_cell(robot.pose)
+        box = crop_box(g.shape, ctx.map.known_bbox, include=[cell, *map(tuple, targets)])
+        field = compute_field(ctx.traversible, cell, g.resolution, box)
+        out[i] = field.at(targets[:, 0], targets[:, 1])
+    return out
+
+
+def _robot_line(robot: RobotState) -> str:
+    p = robot.pose
+    line = (
+        f"- robot_{robot.robot_id} (R{robot.robot_id}): at x={p.x:.2f} m, y={p.y:.2f} m, heading "
+        f"{compass(p.yaw)}; travelled {robot.path_length:.1f} m"
+    )
+    if robot.goal is None:
+        line += "; no goal yet"
+    else:
+        gx, gy = robot.goal.xy
+        line += f"; current goal ({robot.goal.kind}) at x={gx:.2f} m, y={gy:.2f} m"
+        if robot.reached_goal:
+            line += ", reached"
+    if robot.stuck:
+        line += "; it is stuck"
+    return line
+
+
+def _frontier_line(f: Frontier, dists: np.ndarray, resolution: float, robots: Sequence[RobotState]) -> str:
+    x, y = f.target_xy
+    parts = []
+    for robot, d in zip(robots, dists, strict=True):
+        if math.isfinite(d):
+            parts.append(f"robot_{robot.robot_id} {d:.1f} m")
+        else:
+            straight = math.hypot(x - robot.pose.x, y - robot.pose.y)
+            parts.append(f"robot_{robot.robot_id} no known path ({straight:.1f} m straight)")
+    return (
+        f"- frontier_{f.id}: {f.size} cells ({f.size * resolution:.1f} m of boundary), goal point "
+        f"x={x:.2f} m, y={y:.2f} m; distance from " + ", ".join(parts)
+    )
+
+
+def output_example(num_robots: int) -> str:
+    keys = ", ".join(f'"robot_{i}": "frontier_<id>"' for i in range(num_robots))
+    return "{" + keys + ', "reason": "<one or two short sentences>"}'
+
+
+def prompt_values(ctx: PlanningContext, visual: VisualPrompt, distances: np.ndarray) -> dict[str, str]:
+    sections = load_sections()
+    n = len(ctx.robots)
+    frontiers = list(visual.frontiers)
+    res = ctx.map.geometry.resolution
+    f_lines = [_frontier_line(f, distances[:, j], res, ctx.robots) for j, f in enumerate(frontiers)]
+    if visual.image_mode == "composite":
+        intro = "One map image follows, with every frontier numbered at its location."
+    else:
+        order = ", ".join(f"frontier_{f.id}" for f in frontiers)
+        intro = f"{len(visual.images)} map images follow, one per frontier, in this order: {order}."
+    events = ", ".join(sorted(ctx.events)) if ctx.events else "periodic"
+    previous = (
+        f"This decision is made at step {ctx.step} ({events}). Current goals are listed with each robot; "
+        "frontier IDs are renumbered at every decision."
+    )
+    if len(frontiers) < n:
+        previous += f" There are fewer frontiers ({len(frontiers)}) than robots, so some robots share one."
+    return {
+        "num_robots": str(n),
+        "last_robot": str(n - 1),
+        "robot_names": ", ".join(f"robot_{r.robot_id}" for r in ctx.robots),
+        "target": ctx.target_category.replace("_", " "),
+        "robot_list": "\n".join(_robot_line(r) for r in ctx.robots),
+        "num_frontiers": str(len(frontiers)),
+        "frontier_list": "\n".join(f_lines),
+        "frontier_names": ", ".join(f"frontier_{f.id}" for f in frontiers),
+        "previous_text": previous,
+        "image_intro": intro,
+        "output_example": output_example(n),
+        "map_description": sections[f"map:{visual.map_mode}"].replace("\n", " "),
+        "image_description": sections[f"images:{visual.image_mode}"].replace("\n", " "),
+    }
+
+
+def build_messages(ctx: PlanningContext, visual: VisualPrompt, distances: np.ndarray) -> list[Message]:
+    """System + user messages (text, then every image preceded by its label) for one team decision."""
+    sections = load_sections()
+    values = prompt_values(ctx, visual, distances)
+    content: list[dict[str, Any]] = [{"type": "text", "text": fill(sections["user"], values)}]
+    for image in visual.images:
+        content.append({"type": "text", "text": f"{image.label}:"})
+        content.append({"type": "image_url", "image_url": {"url": image.data_url(), "detail": IMAGE_DETAIL}})
+    return [
+        {"role": "system", "content": fill(sections["system"], values)},
+        {"role": "user", "content": content},
+    ]
+
+
+def repair_messages(
+    messages: list[Message], reply: str, error: str, num_robots: int, frontier_ids: Sequence[int]
+) -> list[Message]:
+    """The conversation plus the invalid reply and a request that quotes what was wrong."""
+    values = {
+        "error": error,
+        "last_robot": str(num_robots - 1),
+        "frontier_names": ", ".join(f"frontier_{i}" for i in frontier_ids),
+        "output_example": output_example(num_robots),
+    }
+    text = fill(load_sections()["repair"], values)
+    return [*messages, {"role": "assistant", "content": reply}, {"role": "user", "content": text}]
+
+
+def text_only(messages: list[Message]) -> list[Message]:
+    """The messages with every image replaced by its size in characters (for logs)."""
+    out: list[Message] = []
+    for msg in messages:
+        content = msg["content"]
+        if isinstance(content, list):
+            parts = []
+            for part in content:
+                if part.get("type") == "image_url":
+                    url = part["image_url"]["url"]
+                    parts.append(
+                        {"type": "image_url", "image_url": f"<{url.split(';')[0]} {len(url)} chars>"}
+                    )
+                else:
+                    parts.append(part)
+            content = parts
+        out.append({"role": msg["role"], "content": content})
+    return out
