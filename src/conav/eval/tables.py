@@ -1,0 +1,216 @@
+"""Aggregate result records into the paper's tables (Table I: SR, SPL, DTG per planner and team size,
+and per category; Table II: the VLM ablations). Figures have 3 decimals, as in the paper.
+
+Means are over episodes; DTG is averaged over the episodes that have one (``dtg`` None means no robot
+had a finite distance, see :mod:`conav.eval.metrics`). Error records (failed tasks) are not episodes
+and are left out. Runs of the VLM planner with different models or visual prompts are kept apart
+(grouped by ``vlm_model`` and ``vlm_map`` too).
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any
+
+from conav.core.types import GOAL_CATEGORIES
+from conav.eval.results import is_error
+
+#: averaged fields of a summary row, in table order
+METRICS: tuple[str, ...] = ("sr", "spl", "spl_team", "spl_compat", "soft_spl", "dtg")
+_SOURCE = {"sr": "success"}
+_VARIANTS = ("vlm_model", "vlm_map")
+_MAP_NAMES = {"semantic": "Top-view Map", "obstacle": "Obstacle Map"}
+
+
+def _mean(values: list[float]) -> float | None:
+    return round(sum(values) / len(values), 6) if values else None
+
+
+def _number(value: Any) -> float | None:
+    if isinstance(value, bool):
+        return float(value)
+    if isinstance(value, (int, float)):
+        return float(value)
+    return None
+
+
+def _category_order(value: Any) -> tuple[int, str]:
+    name = str(value)
+    return (GOAL_CATEGORIES.index(name), name) if name in GOAL_CATEGORIES else (len(GOAL_CATEGORIES), name)
+
+
+def summarize(records: Iterable[Mapping[str, Any]], by: Sequence[str] = ("planner", "robots")) -> list[dict]:
+    """One row per group: the ``by`` fields (plus ``vlm_model``/``vlm_map`` where records have them),
+    ``episodes``, the means of :data:`METRICS` (``sr`` is the mean of ``success``), ``dtg_episodes``
+    (episodes with a DTG), ``invalid`` (episodes whose goal is unreachable or at the start) and
+    ``failures`` (count per failure class).
+
+    Rows are ordered by planner as first seen, then team size, then category (HM3D order).
+    """
+    groups: dict[tuple[Any, ...], list[Mapping[str, Any]]] = {}
+    for r in records:
+        if is_error(r):
+            continue
+        key = tuple(r.get(f) for f in by) + tuple(r.get(v) for v in _VARIANTS)
+        groups.setdefault(key, []).append(r)
+    first_seen: dict[Any, int] = {}
+    for key in groups:
+        first_seen.setdefault(key[0], len(first_seen))
+
+    def order(key: tuple[Any, ...]) -> tuple[Any, ...]:
+        parts: list[Any] = []
+        for f, v in zip(list(by) + list(_VARIANTS), key, strict=True):
+            if f == by[0]:
+                parts.append(first_seen[v])
+            elif f == "category":
+                parts.append(_category_order(v))
+            elif isinstance(v, (int, float)):
+                parts.append((0, v, ""))
+            else:
+                parts.append((1, 0, "" if v is None else str(v)))
+        return tuple(parts)
+
+    rows = []
+    for key in sorted(groups, key=order):
+        recs = groups[key]
+        row: dict[str, Any] = dict(zip(by, key[: len(by)], strict=True))
+        for name, value in zip(_VARIANTS, key[len(by) :], strict=True):
+            if value is not None:
+                row[name] = value
+        row["episodes"] = len(recs)
+        for m in METRICS:
+            vals = [v for v in (_number(r.get(_SOURCE.get(m, m))) for r in recs) if v is not None]
+            row[m] = _mean(vals)
+        row["dtg_episodes"] = sum(1 for r in recs if _number(r.get("dtg")) is not None)
+        row["invalid"] = sum(1 for r in recs if r.get("valid") is False)
+        row["failures"] = dict(sorted(Counter(str(r["failure"]) for r in recs if r.get("failure")).items()))
+        rows.append(row)
+    return rows
+
+
+def _fmt(value: Any) -> str:
+    return "-" if value is None else f"{value:.3f}"
+
+
+def _text_table(header: list[str], rows: list[list[str]], left: set[int]) -> str:
+    """Columns in ``left`` are text (left-aligned); the others are figures (right-aligned)."""
+    widths = [max(len(h), *(len(r[i]) for r in rows)) if rows else len(h) for i, h in enumerate(header)]
+
+    def line(cells: list[str]) -> str:
+        out = [
+            c.ljust(w) if i in left else c.rjust(w)
+            for i, (c, w) in enumerate(zip(cells, widths, strict=True))
+        ]
+        return "  ".join(out).rstrip()
+
+    rule = "-" * len(line(header))
+    return "\n".join([line(header), rule, *(line(r) for r in rows)])
+
+
+def _method(row: Mapping[str, Any]) -> str:
+    name = str(row["planner"])
+    extra = [str(row[v]) for v in _VARIANTS if v in row]
+    return f"{name} ({', '.join(extra)})" if extra else name
+
+
+def format_table1(records: Iterable[Mapping[str, Any]]) -> str:
+    """Table I: SR, SPL, DTG (and SPL team/compat, SoftSPL) per planner and team size, then per category."""
+    recs = list(records)
+    main = summarize(recs)
+    if not main:
+        return "Table I: no episodes"
+    cols = ["Method", "Robots", "Episodes", "SR", "SPL", "DTG", "SPL team", "SPL compat", "SoftSPL"]
+    body = [
+        [
+            _method(r),
+            str(r["robots"]),
+            str(r["episodes"]),
+            *(_fmt(r[m]) for m in ("sr", "spl", "dtg")),
+            *(_fmt(r[m]) for m in ("spl_team", "spl_compat", "soft_spl")),
+        ]
+        for r in main
+    ]
+    total = sum(r["episodes"] for r in main)
+    parts = [f"Table I: results per planner and team size ({total} episodes)", _text_table(cols, body, {0})]
+    per_cat = summarize(recs, by=("planner", "robots", "category"))
+    if per_cat:
+        cols2 = ["Method", "Robots", "Category", "Episodes", "SR", "SPL", "DTG"]
+        body2 = [
+            [
+                _method(r),
+                str(r["robots"]),
+                str(r["category"]),
+                str(r["episodes"]),
+                *(_fmt(r[m]) for m in ("sr", "spl", "dtg")),
+            ]
+            for r in per_cat
+        ]
+        parts += ["", "Per category", _text_table(cols2, body2, {0, 2})]
+    return "\n".join(parts)
+
+
+def _ablation_rows(
+    recs: list[Mapping[str, Any]], model: str | None, robots: int | None
+) -> list[tuple[str, list[Mapping[str, Any]]]]:
+    vlm = [r for r in recs if r.get("vlm_model") is not None and not is_error(r)]
+    if not vlm:
+        return []
+    team = robots if robots is not None else max(int(r["robots"]) for r in vlm)
+    if model is None:
+        counts = Counter(
+            str(r["vlm_model"])
+            for r in vlm
+            if int(r["robots"]) == team and r.get("vlm_map", "semantic") == "semantic"
+        ) or Counter(str(r["vlm_model"]) for r in vlm)
+        model = counts.most_common(1)[0][0]
+
+    def select(n: int, m: str | None, semantic: bool) -> list[Mapping[str, Any]]:
+        return [
+            r
+            for r in vlm
+            if int(r["robots"]) == n
+            and (m is None or str(r["vlm_model"]) == m)
+            and (r.get("vlm_map", "semantic") == "semantic") == semantic
+        ]
+
+    rows: list[tuple[str, list[Mapping[str, Any]]]] = []
+    if team != 1:
+        rows.append(("Single", select(1, model, True)))
+    others = sorted({str(r["vlm_model"]) for r in select(team, None, True)} - {model})
+    rows += [("Mini.", [r for r in select(team, None, True) if str(r["vlm_model"]) == o]) for o in others]
+    rows.append(("Obs.", select(team, model, False)))
+    rows.append(("Ours", select(team, model, True)))
+    return [(label, group) for label, group in rows if group]
+
+
+def format_table2(
+    records: Iterable[Mapping[str, Any]], *, model: str | None = None, robots: int | None = None
+) -> str:
+    """Table II, the ablations of the VLM planner, from records with ``vlm_model``/``vlm_map``:
+    Single (1 robot), Mini. (each other model), Obs. (obstacle-map prompt), Ours (full system).
+
+    ``model``: the full system's VLM (default: the most used one at the full team size); ``robots``:
+    the full team size (default: the largest among VLM records). Rows without episodes are left out.
+    """
+    rows = _ablation_rows(list(records), model, robots)
+    if not rows:
+        return "Table II: no VLM episodes"
+    cols = ["Ablation", "NUM", "Visual Prompt", "VLM", "Episodes", "Success", "SPL", "DTG"]
+    body = []
+    for label, group in rows:
+        for row in summarize(group, by=("robots",)):
+            vmap = str(row.get("vlm_map", "semantic"))
+            body.append(
+                [
+                    label,
+                    str(row["robots"]),
+                    _MAP_NAMES.get(vmap, vmap),
+                    str(row.get("vlm_model", "-")),
+                    str(row["episodes"]),
+                    _fmt(row["sr"]),
+                    _fmt(row["spl"]),
+                    _fmt(row["dtg"]),
+                ]
+            )
+    return "\n".join(["Table II: ablations of the VLM planner", _text_table(cols, body, {0, 2, 3})])
