@@ -355,3 +355,22 @@ def test_episode_summary() -> None:
         assert colour_mask(img, color, tol=10).sum() > 50
     fail = render_episode_summary(snap, paths, poses, ep, 0, {"success": False}, steps=80)
     assert fail.shape == img.shape and not np.array_equal(fail, img)
+
+
+def test_far_and_non_finite_points_do_not_break_drawing() -> None:
+    snap = make_snapshot()
+    path = [(0.0, 0.0), (float("nan"), 1.0), (1e12, 3.0), (2.0, 2.0)]
+    img = render_topview(snap, [Pose(1e9, -1e9, 0.0)], [path], [], [Goal((1e10, 5.0))], "chair", 3)
+    assert img.dtype == np.uint8 and img.shape[2] == 3
+
+
+def test_frontier_ids_can_be_left_out() -> None:
+    snap = make_snapshot()
+    f = make_frontier(4, 150, 60, 90, snap.geometry)
+    with_ids = plain(snap, robot_poses=[], frontiers=[f])
+    without = plain(snap, robot_poses=[], frontiers=[f], frontier_ids=False)
+    view = MapView.full(snap.geometry, 2)
+    cx, cy = np.rint(view.cells_to_px([150], [75])[0]).astype(int)
+    region = (slice(cy + 4, cy + 26), slice(cx + 2, cx + 40))  # below the (grown) frontier cells
+    assert not np.array_equal(with_ids[region], without[region])
+    assert colour_mask(without[region], FRONTIER_COLOR, tol=5).sum() == 0

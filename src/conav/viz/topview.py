@@ -37,6 +37,7 @@ CANDIDATE_COLOR: Color = (120, 170, 130)
 TITLE_BG: Color = (15, 15, 15)
 
 _PALETTE = np.array([UNKNOWN_COLOR, SEEN_COLOR, FREE_COLOR, OBSTACLE_COLOR], dtype=np.uint8)
+_PX_LIMIT = 16000.0
 MODES = ("occupancy", "semantic", "blend")
 CropBox = tuple[int, int, int, int]
 
@@ -181,12 +182,15 @@ def render_topview(
     colors: Sequence[Color] | None = None,
     title: bool = True,
     extra_title: str = "",
+    frontier_ids: bool = True,
 ) -> NDArray[np.uint8]:
     """North-up (H, W, 3) uint8 image of the team map with everything a human needs to follow an episode.
 
     ``crop_box`` fixes the window (see :func:`crop_box_for_world_bounds`, :class:`StableCrop`); else with
     ``crop`` the window is the explored area and the robots plus a margin; else the whole map.
     ``paths`` are world (x, y) polylines, one per robot; ``goals`` one per robot (None = no goal).
+    ``title`` adds the strip "step | target | found" above the map (``extra_title`` appended to it);
+    without it the image is exactly the window, pixel-aligned with ``MapView(geometry, box, scale)``.
     """
     g = snapshot.geometry
     n = len(robot_poses)
@@ -214,20 +218,23 @@ def render_topview(
     lw = max(1, view.scale)
     for i, path in enumerate(paths):
         if len(path) >= 2:
-            px = np.rint(view.world_to_px(*np.asarray(path, dtype=np.float64).T)).astype(np.int32)
-            cv2.polylines(img, [px.reshape(-1, 1, 2)], False, cols[i % len(cols)], lw, cv2.LINE_AA)
-    robot_px = view.world_to_px([p.x for p in robot_poses], [p.y for p in robot_poses])
+            px = _safe_px(view.world_to_px(*np.asarray(path, dtype=np.float64).reshape(-1, 2).T))
+            if len(px) >= 2:
+                cv2.polylines(img, [px.reshape(-1, 1, 2)], False, cols[i % len(cols)], lw, cv2.LINE_AA)
+    robot_px = np.clip(
+        view.world_to_px([p.x for p in robot_poses], [p.y for p in robot_poses]), -_PX_LIMIT, _PX_LIMIT
+    )
     for i, goal in enumerate(goals[:n]):
         if goal is None:
             continue
-        gp = view.world_to_px([goal.xy[0]], [goal.xy[1]])[0]
+        gp = np.clip(view.world_to_px([goal.xy[0]], [goal.xy[1]])[0], -_PX_LIMIT, _PX_LIMIT)
         a = (int(round(robot_px[i, 0])), int(round(robot_px[i, 1])))
         b = (int(round(gp[0])), int(round(gp[1])))
         draw_dashed_line(img, a, b, cols[i % len(cols)], lw, dash_px=4 + 2 * view.scale)
         draw_marker_x(img, (gp[0], gp[1]), (255, 255, 255), size_px=3 + view.scale, thickness=lw + 2)
         draw_marker_x(img, (gp[0], gp[1]), cols[i % len(cols)], size_px=3 + view.scale, thickness=lw)
     label_scale = 0.35 + 0.05 * view.scale
-    for f in frontiers:
+    for f in frontiers if frontier_ids else ():
         fp = view.cells_to_px([f.centroid[0]], [f.centroid[1]])[0]
         draw_label(img, f"F{f.id}", (int(fp[0]) + 3, int(fp[1]) + 3), FRONTIER_COLOR, label_scale)
     for t in targets:
@@ -246,6 +253,12 @@ def render_topview(
     if not title:
         return img
     return add_title(img, _title_text(step, target_category, targets, extra_title))
+
+
+def _safe_px(px: NDArray[np.float64]) -> NDArray[np.int32]:
+    """Finite pixel points, clipped to a range cv2's fixed-point drawing handles."""
+    px = px[np.isfinite(px).all(axis=1)]
+    return np.rint(np.clip(px, -_PX_LIMIT, _PX_LIMIT)).astype(np.int32)
 
 
 def _draw_target(img: NDArray[np.uint8], view: MapView, t: TargetObject) -> None:
