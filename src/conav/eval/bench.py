@@ -1,0 +1,181 @@
+"""`conav bench`: a fixed workload that shows where the time goes, stage by stage (medians).
+
+Workload: procedural house BENCH_SCENE, its first episode, seed 0, ground-truth perception. The
+500-step episode runs with every target detection dropped (miss rate 1), so the team explores for the
+full 500 steps and the per-step costs late in the episode are measured (map growth).
+"""
+
+from __future__ import annotations
+
+import copy
+import cProfile
+import math
+import os
+import platform
+import pstats
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from conav.core.config import TeamConfig
+from conav.core.types import Pose
+
+BENCH_SCENE = "procedural:3"
+BUDGETS = {
+    "render_ms": 25.0,
+    "map_update_ms": 5.0,
+    "frontiers_ms": 3.0,
+    "local_plan_ms": 10.0,
+    "team_step_ms": 60.0,
+    "episode_s": 30.0,
+    "map_update_growth": 1.3,
+    "scaling_8_over_2": 4.5,
+}
+
+
+def _median_ms(values: list[float]) -> float:
+    return float(np.median(values)) * 1000.0 if values else math.nan
+
+
+def _bench_render(assets: Any, cfg: TeamConfig, start: Pose, frames: int) -> dict[str, float]:
+    from conav.core.config import SensorConfig
+
+    out: dict[str, float] = {}
+    for key, (w, h) in {"render_ms": (640, 480), "render_ms_320": (320, 240)}.items():
+        intr = SensorConfig(width=w, height=h).intrinsics
+        times = []
+        for i in range(frames):
+            pose = Pose(start.x, start.y, start.yaw + i * math.radians(30))
+            t0 = time.perf_counter()
+            assets.renderer.render(pose, cfg.robot.camera_height, 0.0, intr, 0.5, 5.0)
+            times.append(time.perf_counter() - t0)
+        out[key] = _median_ms(times[1:])
+    return out
+
+
+def _run_steps(assets: Any, episode: Any, cfg: TeamConfig, steps: int) -> tuple[Any, list[float], float]:
+    """Run the team loop for ``steps`` steps; return the agent, per-step wall times, total seconds."""
+    from conav.agent.team import TeamAgent
+    from conav.eval.episode import episode_seed, team_map_geometry
+    from conav.perception.registry import make_detector
+    from conav.planning.registry import make_planner
+    from conav.sim.env import MultiRobotSim
+
+    cfg = copy.deepcopy(cfg)
+    cfg.max_steps = steps
+    sim = MultiRobotSim(assets.scene, cfg, renderer=assets.renderer, navgrid=assets.navgrid)
+    detector = make_detector(cfg)
+    planner = make_planner(cfg)
+    agent = TeamAgent(cfg, team_map_geometry(cfg, episode), detector, planner, floor_z=assets.scene.floor_z)
+    seed = episode_seed(cfg.seed, episode.scene_id, episode.episode_id)
+    t_begin = time.perf_counter()
+    obs = sim.reset(episode, cfg.robots, seed)
+    agent.reset(cfg.robots, episode.object_category, np.random.default_rng(seed))
+    step_times = []
+    while not sim.episode_over:
+        t0 = time.perf_counter()
+        actions = agent.act(obs)
+        obs = sim.step(actions)
+        step_times.append(time.perf_counter() - t0)
+    return agent, step_times, time.perf_counter() - t_begin
+
+
+def run_bench(quick: bool = False, profile: Path | None = None, threads: int = 2) -> dict[str, Any]:
+    from conav.eval.episode import scene_assets
+    from conav.sim.datasets import load_episodes
+
+    os.environ["OMP_NUM_THREADS"] = str(threads)
+    os.environ["OPENBLAS_NUM_THREADS"] = str(threads)
+    cfg = TeamConfig()
+    cfg.planner.name = "cost_utility"
+    cfg.perception.miss_rate = 1.0  # explore the whole 500 steps (see module docstring)
+    scene_spec, episode = load_episodes(BENCH_SCENE, 1, seed=0)[0]
+    t0 = time.perf_counter()
+    assets = scene_assets(scene_spec, cfg.robot.radius, cfg.robot.height)
+    setup_s = time.perf_counter() - t0
+    start = Pose(episode.start_position[0], episode.start_position[1], episode.start_yaw)
+
+    report: dict[str, Any] = {
+        "machine": f"{platform.machine()} {os.cpu_count()} cores, {platform.python_implementation()} "
+        f"{platform.python_version()}",
+        "threads": threads,
+        "scene": scene_spec,
+        "scene_setup_s": round(setup_s, 3),
+    }
+    report.update(_bench_render(assets, cfg, start, 11 if quick else 31))
+
+    steps = 150 if quick else 500
+    prof = cProfile.Profile() if profile else None
+    if prof:
+        prof.enable()
+    agent, step_times, total = _run_steps(assets, episode, cfg, steps)
+    if prof:
+        prof.disable()
+        profile.parent.mkdir(parents=True, exist_ok=True)
+        prof.dump_stats(str(profile))
+        with open(profile.with_suffix(".txt"), "w") as fh:
+            pstats.Stats(prof, stream=fh).sort_stats("cumulative").print_stats(40)
+        report["profile"] = str(profile)
+    t = agent.timings
+    n = cfg.robots
+    report["perception_ms"] = _median_ms(t.perception)
+    report["map_update_ms"] = _median_ms(t.map_update)
+    report["frontiers_ms"] = _median_ms(t.frontiers)
+    plan_steps = [v for v in t.global_plan if v > 0.0002]
+    report["global_plan_ms"] = _median_ms(plan_steps)
+    report["local_plan_ms"] = float(np.mean(t.local_plan)) * 1000.0 / n
+    report["team_step_ms"] = _median_ms(step_times)
+    report["episode_s"] = total * (500.0 / max(len(step_times), 1))
+    mu = np.asarray(t.map_update)
+    per_step = mu[: (len(mu) // n) * n].reshape(-1, n).sum(axis=1)
+    hi = min(len(per_step), steps)
+    early = per_step[: max(hi // 5, 1)]
+    late = per_step[hi - max(hi // 5, 1) : hi]
+    report["map_update_growth"] = float(np.mean(late) / max(np.mean(early), 1e-9))
+    report["steps"] = len(step_times)
+
+    scaling: dict[str, float] = {}
+    scale_steps = 40 if quick else 100
+    for robots in (1, 2, 4, 8):
+        c = copy.deepcopy(cfg)
+        c.robots = robots
+        _, times, _ = _run_steps(assets, episode, c, scale_steps)
+        scaling[str(robots)] = _median_ms(times)
+    report["scaling"] = scaling
+    report["scaling_8_over_2"] = scaling["8"] / scaling["2"]
+    report = {k: (round(v, 3) if isinstance(v, float) else v) for k, v in report.items()}
+    report["budgets"] = BUDGETS
+    report["within_budget"] = {
+        k: bool(report[k] <= b) for k, b in BUDGETS.items() if isinstance(report.get(k), (int, float))
+    }
+    return report
+
+
+def format_report(report: dict[str, Any]) -> str:
+    lines = [f"conav bench on {report['machine']} ({report['threads']} threads), scene {report['scene']}"]
+    rows = [
+        ("render_ms", "render 640x480 RGB-D + instance", "ms"),
+        ("render_ms_320", "render 320x240", "ms"),
+        ("perception_ms", "perception (oracle) per frame", "ms"),
+        ("map_update_ms", "map update per robot-step", "ms"),
+        ("frontiers_ms", "frontier extraction", "ms"),
+        ("global_plan_ms", "global plan (cost_utility)", "ms"),
+        ("local_plan_ms", "local planning per robot-step", "ms"),
+        ("team_step_ms", "team step, 2 robots", "ms"),
+        ("episode_s", "500-step 2-robot episode", "s"),
+        ("map_update_growth", "map update growth (last/first fifth)", "x"),
+        ("scaling_8_over_2", "team step 8 robots / 2 robots", "x"),
+    ]
+    for key, label, unit in rows:
+        val = report.get(key)
+        budget = BUDGETS.get(key)
+        mark = ""
+        if budget is not None and isinstance(val, (int, float)):
+            mark = f"  (budget {budget:g}{unit}: {'ok' if val <= budget else 'OVER'})"
+        lines.append(f"  {label:<40} {val:>9.3f} {unit}{mark}" if isinstance(val, (int, float)) else
+                     f"  {label:<40} {val}")
+    sc = report.get("scaling", {})
+    lines.append("  team step by robots: " + ", ".join(f"{k}: {v:.1f} ms" for k, v in sc.items()))
+    return "\n".join(lines)
