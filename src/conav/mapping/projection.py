@@ -1,0 +1,93 @@
+"""Fast depth back-projection for the mapping hot path.
+
+Same maths as ``conav.core.geometry.backproject_depth`` (tests check they agree), but the per-pixel
+rays are computed once per (intrinsics, stride) and rotated by the camera pitch once per pitch, so a
+frame costs a handful of vector operations on its valid pixels only.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TypeVar
+
+import numpy as np
+from numpy.typing import NDArray
+
+from conav.core.geometry import camera_rotation, pixel_rays
+from conav.core.types import CameraIntrinsics, Pose
+
+G = TypeVar("G", bound=np.generic)
+
+
+@dataclass
+class ProjectedFrame:
+    """World points of one frame's valid (depth > 0) sampled pixels.
+
+    ``pixels`` are flat indices into the stride-sampled image (``img[::s, ::s].ravel()``), so per-pixel
+    attributes (colour, masks) are gathered with the same index.
+    """
+
+    x: NDArray[np.float32]
+    y: NDArray[np.float32]
+    z: NDArray[np.float32]
+    pixels: NDArray[np.intp]
+    sampled_shape: tuple[int, int]
+
+
+class FrameProjector:
+    """Back-projects stride-sampled depth images of one camera model into world points."""
+
+    def __init__(self, intrinsics: CameraIntrinsics, stride: int = 1) -> None:
+        if stride < 1:
+            raise ValueError("stride must be >= 1")
+        self.intrinsics = intrinsics
+        self.stride = stride
+        self._rays = pixel_rays(intrinsics, stride)
+        self._by_pitch: dict[float, NDArray[np.float32]] = {}
+        h = len(range(0, intrinsics.height, stride))
+        w = len(range(0, intrinsics.width, stride))
+        self.sampled_shape = (h, w)
+
+    def _directions(self, pitch: float) -> NDArray[np.float32]:
+        """Ray directions for yaw 0 (world axes), shape (3, N), cached per pitch."""
+        key = round(pitch, 9)
+        dirs = self._by_pitch.get(key)
+        if dirs is None:
+            rot = camera_rotation(0.0, pitch)
+            dirs = np.ascontiguousarray((self._rays @ rot.T).T.astype(np.float32))
+            if len(self._by_pitch) > 16:
+                self._by_pitch.clear()
+            self._by_pitch[key] = dirs
+        return dirs
+
+    def sample(self, image: NDArray[G]) -> NDArray[G]:
+        """The stride-sampled image, flattened over pixels (keeps trailing channel axes)."""
+        s = self.stride
+        sub = image[::s, ::s]
+        return sub.reshape((-1,) + sub.shape[2:])
+
+    def project(
+        self,
+        depth: NDArray[np.floating],
+        pose: Pose,
+        camera_height: float,
+        camera_pitch: float,
+        floor_z: float = 0.0,
+    ) -> ProjectedFrame:
+        if depth.shape != (self.intrinsics.height, self.intrinsics.width):
+            raise ValueError(
+                f"depth image has shape {depth.shape}, the camera model "
+                f"{(self.intrinsics.height, self.intrinsics.width)}"
+            )
+        d = self.sample(depth).astype(np.float32, copy=False)
+        pixels = np.flatnonzero(d > 0)
+        dv = d[pixels]
+        dirs = self._directions(camera_pitch)
+        a = dv * dirs[0, pixels]
+        b = dv * dirs[1, pixels]
+        c, s = math.cos(pose.yaw), math.sin(pose.yaw)
+        x = (c * a - s * b) + np.float32(pose.x)
+        y = (s * a + c * b) + np.float32(pose.y)
+        z = dv * dirs[2, pixels] + np.float32(floor_z + camera_height)
+        return ProjectedFrame(x, y, z, pixels, self.sampled_shape)

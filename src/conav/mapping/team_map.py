@@ -1,0 +1,281 @@
+"""The team's map: one voxel map per robot, merged incrementally into shared 2D grids.
+
+Each ``update`` back-projects one robot's depth frame with the pose the robot *believes*
+(``obs.pose``, moved into the team frame by that robot's alignment), adds it to the robot's voxel map,
+and merges only what this frame changed into the team grids:
+
+- ``explored``: cell of any voxel (floor included) below ``max_height``;
+- ``floor``: cell of a voxel wholly below ``obstacle_min_height``;
+- ``obstacle``: cell of a voxel in the obstacle band once its hit count reaches ``obstacle_min_hits``
+  (per robot), plus cells marked by ``mark_collision``;
+- ``topview``: colour of the highest voxel per cell (over all robots);
+- ``category``: index of the last detected object category whose points fell in the cell;
+- targets: detections of the target category, accumulated per cell (see ``targets.py``).
+
+Every step costs O(points of the frame). The maps are monotone: nothing is cleared (static scenes;
+the hit-count guard handles sensor noise). Free space is not ray-carved: a floor cell is only free
+where floor was seen, which keeps low obstacles under a ray from being erased.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from conav.core.config import MapConfig
+from conav.core.geometry import MapGeometry
+from conav.core.interfaces import MapSnapshot, TargetObject
+from conav.core.types import GOAL_CATEGORIES, CameraIntrinsics, Detection, Observation, Pose
+from conav.mapping.projection import FrameProjector
+from conav.mapping.targets import TargetAccumulator
+from conav.mapping.voxels import VoxelLayout, VoxelMap
+
+Alignment = tuple[float, float, float]
+
+
+def apply_alignment(alignment: Alignment, pose: Pose) -> Pose:
+    """Pose in the team frame of a pose in a robot's odometry frame (SE(2): rotate by dyaw, shift)."""
+    dx, dy, dyaw = alignment
+    c, s = math.cos(dyaw), math.sin(dyaw)
+    return Pose(dx + c * pose.x - s * pose.y, dy + s * pose.x + c * pose.y, pose.yaw + dyaw)
+
+
+class TeamMap:
+    """Per-robot semantic voxel maps and the team's merged 2D grids (see module docstring)."""
+
+    def __init__(
+        self,
+        geometry: MapGeometry,
+        config: MapConfig,
+        num_robots: int,
+        floor_z: float = 0.0,
+        categories: tuple[str, ...] = GOAL_CATEGORIES,
+        alignments: list[Alignment] | None = None,
+        footprint_radius: float = 0.0,
+    ) -> None:
+        if num_robots < 1:
+            raise ValueError("num_robots must be >= 1")
+        if alignments is not None and len(alignments) != num_robots:
+            raise ValueError(f"got {len(alignments)} alignments for {num_robots} robots")
+        if not 1 <= config.obstacle_min_hits <= 255:
+            raise ValueError("map config: obstacle_min_hits must be in [1, 255]")
+        if config.pixel_stride < 1:
+            raise ValueError("map config: pixel_stride must be >= 1")
+        self.geometry = geometry
+        self.config = config
+        self.num_robots = num_robots
+        self.floor_z = floor_z
+        self.categories = tuple(categories)
+        self.alignments: list[Alignment] = list(alignments or [(0.0, 0.0, 0.0)] * num_robots)
+        self.footprint_radius = footprint_radius
+        self.layout = VoxelLayout.from_config(geometry, config)
+        self._robots = [VoxelMap(self.layout) for _ in range(num_robots)]
+        shape = geometry.shape
+        self.obstacle = np.zeros(shape, dtype=bool)
+        self.explored = np.zeros(shape, dtype=bool)
+        self.floor = np.zeros(shape, dtype=bool)
+        self.topview = np.zeros(shape + (3,), dtype=np.uint8)
+        self.category = np.full(shape, -1, dtype=np.int16)
+        self._top_layer = np.full(geometry.rows * geometry.cols, -1, dtype=np.int16)
+        self._bbox: list[int] | None = None
+        self._projectors: dict[tuple[CameraIntrinsics, int], FrameProjector] = {}
+        self._targets: dict[str, TargetAccumulator] = {}
+        self._target_category: str | None = None
+        self._order = 0
+        self.collisions = 0
+
+    # ----------------------------------------------------------------------------------------- update
+    def team_pose(self, robot_id: int, pose: Pose) -> Pose:
+        """A robot's believed pose (its odometry frame) in the team frame."""
+        return apply_alignment(self.alignments[robot_id], pose)
+
+    def _projector(self, intrinsics: CameraIntrinsics) -> FrameProjector:
+        key = (intrinsics, self.config.pixel_stride)
+        proj = self._projectors.get(key)
+        if proj is None:
+            proj = FrameProjector(intrinsics, self.config.pixel_stride)
+            self._projectors[key] = proj
+        return proj
+
+    def update(self, obs: Observation, detections: list[Detection], target_category: str) -> None:
+        """Integrate one robot's frame (depth, colour, detections) into its voxel map and the team grids."""
+        rid = obs.robot_id
+        if not 0 <= rid < self.num_robots:
+            raise ValueError(f"robot_id {rid} outside [0, {self.num_robots})")
+        self._order += 1
+        self._target_category = target_category
+        pose = self.team_pose(rid, obs.pose)
+        proj = self._projector(obs.intrinsics)
+        frame = proj.project(obs.depth, pose, obs.camera_height, obs.camera_pitch, 0.0)
+        keep, cell, layer = self.layout.locate(frame.x, frame.y, frame.z, self.config.max_height)
+        pix = frame.pixels[keep]
+        lay = self.layout
+        vox = cell * lay.layers + layer
+        colours = proj.sample(obs.rgb)[pix] if obs.rgb is not None else None
+        upd = self._robots[rid].integrate(vox, colours)
+
+        new = upd.new
+        ncell, nlayer = cell[new], layer[new]
+        self.explored.reshape(-1)[ncell] = True
+        self.floor.reshape(-1)[ncell[nlayer < lay.floor_layers]] = True
+        lo, hi = lay.obstacle_layers
+        reach = upd.hits_before == self.config.obstacle_min_hits - 1
+        ob = np.flatnonzero(reach & (layer >= lo) & (layer < hi))
+        self.obstacle.reshape(-1)[cell[ob]] = True
+        self._topview(ncell, nlayer, colours[new] if colours is not None else None)
+        self._grow_bbox(ncell)
+        if detections:
+            self._detections(obs, detections, target_category, pix, cell, vox)
+        if self.footprint_radius > 0:
+            self.mark_footprint(pose, self.footprint_radius)
+
+    def _topview(
+        self, ncell: NDArray[np.int64], nlayer: NDArray[np.int64], colours: NDArray[np.uint8] | None
+    ) -> None:
+        if len(ncell) == 0:
+            return
+        layer16 = nlayer.astype(np.int16)
+        old = self._top_layer[ncell]
+        np.maximum.at(self._top_layer, ncell, layer16)
+        win = np.flatnonzero((layer16 > old) & (layer16 == self._top_layer[ncell]))
+        if colours is not None:
+            self.topview.reshape(-1, 3)[ncell[win]] = colours[win]
+
+    def _detections(
+        self,
+        obs: Observation,
+        detections: list[Detection],
+        target_category: str,
+        pix: NDArray[np.intp],
+        cell: NDArray[np.int64],
+        vox: NDArray[np.int64],
+    ) -> None:
+        proj = self._projector(obs.intrinsics)
+        target_sel: list[NDArray[np.intp]] = []
+        for det in detections:
+            if det.mask.shape != obs.depth.shape:
+                raise ValueError(f"detection mask shape {det.mask.shape} != depth shape {obs.depth.shape}")
+            sel = np.flatnonzero(proj.sample(det.mask)[pix])
+            if len(sel) == 0:
+                continue
+            if det.category in self.categories:
+                k = self.categories.index(det.category)
+                self.category.reshape(-1)[cell[sel]] = k
+                self._robots[obs.robot_id].label(vox[sel], k)
+            if det.category == target_category:
+                target_sel.append(sel)
+        if target_sel:
+            sel = np.concatenate(target_sel) if len(target_sel) > 1 else target_sel[0]
+            acc = self._accumulator(target_category)
+            acc.add(cell[sel], vox[sel], obs.robot_id, self._order)
+
+    def _accumulator(self, category: str) -> TargetAccumulator:
+        acc = self._targets.get(category)
+        if acc is None:
+            cfg = self.config
+            acc = TargetAccumulator(self.layout, category, cfg.target_min_cells, cfg.target_min_frames)
+            self._targets[category] = acc
+        return acc
+
+    def _grow_bbox(self, cells: NDArray[np.int64]) -> None:
+        if len(cells) == 0:
+            return
+        rows, cols = np.divmod(cells, self.geometry.cols)
+        r0, r1 = int(rows.min()), int(rows.max()) + 1
+        c0, c1 = int(cols.min()), int(cols.max()) + 1
+        b = self._bbox
+        self._bbox = (
+            [r0, r1, c0, c1] if b is None else [min(b[0], r0), max(b[1], r1), min(b[2], c0), max(b[3], c1)]
+        )
+
+    # ------------------------------------------------------------------------------- direct marking
+    def _patch_cells(self, pose: Pose, forward: tuple[float, float], lateral: float) -> NDArray[np.int64]:
+        """Flat cells of the rectangle [forward0, forward1] ahead x [-lateral, lateral] sideways of pose."""
+        step = self.geometry.resolution / 2.0
+        f = np.arange(forward[0], forward[1] + 1e-9, step)
+        s = np.arange(-lateral, lateral + 1e-9, step)
+        ff, ss = np.meshgrid(f, s)
+        c, sn = math.cos(pose.yaw), math.sin(pose.yaw)
+        x = pose.x + c * ff - sn * ss
+        y = pose.y + sn * ff + c * ss
+        return self._cells_inside(x.ravel(), y.ravel())
+
+    def _cells_inside(self, x: NDArray[np.float64], y: NDArray[np.float64]) -> NDArray[np.int64]:
+        rows, cols = self.geometry.world_to_cell(x, y)
+        ok = self.geometry.inside(rows, cols)
+        return np.unique(rows[ok] * self.geometry.cols + cols[ok])
+
+    def mark_collision(
+        self, pose: Pose, robot_radius: float, forward_step: float, robot_id: int | None = None
+    ) -> None:
+        """Mark the cells just ahead of a robot that bumped into something as obstacles.
+
+        The patch is 2 * radius wide and min(10 cm, forward_step) deep, starting at the robot's front
+        (``radius`` ahead of its centre). ``pose`` is the robot's belief; with ``robot_id`` it is moved
+        into the team frame by that robot's alignment.
+        """
+        if robot_id is not None:
+            pose = self.team_pose(robot_id, pose)
+        depth = min(0.10, forward_step) if forward_step > 0 else 0.10
+        cells = self._patch_cells(pose, (robot_radius, robot_radius + depth), robot_radius)
+        self.obstacle.reshape(-1)[cells] = True
+        self.explored.reshape(-1)[cells] = True
+        self._grow_bbox(cells)
+        self.collisions += 1
+
+    def mark_footprint(self, pose: Pose, radius: float) -> None:
+        """Mark the disk a robot stands on as seen floor (it is there, so the floor is free)."""
+        step = self.geometry.resolution / 2.0
+        offs = np.arange(-radius, radius + 1e-9, step)
+        dx, dy = np.meshgrid(offs, offs)
+        inside = dx**2 + dy**2 <= radius**2
+        cells = self._cells_inside(pose.x + dx[inside], pose.y + dy[inside])
+        self.explored.reshape(-1)[cells] = True
+        self.floor.reshape(-1)[cells] = True
+        self._grow_bbox(cells)
+
+    # ---------------------------------------------------------------------------------------- access
+    @property
+    def known_bbox(self) -> tuple[int, int, int, int] | None:
+        """(row0, row1, col0, col1), inclusive-exclusive, of everything marked so far."""
+        return None if self._bbox is None else (self._bbox[0], self._bbox[1], self._bbox[2], self._bbox[3])
+
+    def targets(self, category: str | None = None) -> list[TargetObject]:
+        """Target objects of ``category`` (default: the target of the latest update)."""
+        cat = category if category is not None else self._target_category
+        acc = self._targets.get(cat) if cat is not None else None
+        return list(acc.objects()) if acc is not None else []
+
+    def snapshot(self) -> MapSnapshot:
+        """A view of the team grids (shares memory with the map: do not modify)."""
+        return MapSnapshot(
+            geometry=self.geometry,
+            obstacle=self.obstacle,
+            explored=self.explored,
+            floor=self.floor,
+            topview=self.topview,
+            category=self.category,
+            categories=self.categories,
+            targets=self.targets(),
+            known_bbox=self.known_bbox,
+        )
+
+    def robot_map(self, robot_id: int) -> VoxelMap:
+        return self._robots[robot_id]
+
+    def stats(self) -> dict[str, Any]:
+        """Voxel and frame counts per robot (cheap), plus grid cell counts (one pass over the grids)."""
+        robots = [{"voxels": m.voxel_count, "frames": m.frames} for m in self._robots]
+        return {
+            "robots": robots,
+            "voxels": sum(r["voxels"] for r in robots),
+            "frames": sum(r["frames"] for r in robots),
+            "explored_cells": int(np.count_nonzero(self.explored)),
+            "obstacle_cells": int(np.count_nonzero(self.obstacle)),
+            "floor_cells": int(np.count_nonzero(self.floor)),
+            "collisions": self.collisions,
+            "targets": len(self.targets()),
+        }
