@@ -1,0 +1,271 @@
+"""N-robot simulator of the embedded scene: simultaneous discrete actions, collisions, RGB-D frames.
+
+Rules (DESIGN.md): every robot acts at every step; MOVE_FORWARD moves ``robot.forward_step`` along the
+heading unless the navigability grid blocks it (the robot stops at the last free 2.5 cm sub-step, no
+sliding); turns change yaw by ``robot.turn_deg`` (left = +yaw); LOOK_UP / LOOK_DOWN change the camera
+pitch by ``robot.tilt_deg`` within [min_pitch_deg, max_pitch_deg]. When any robot issues STOP nobody
+moves and the episode ends; it also ends after ``max_steps`` steps.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from conav.core.config import TeamConfig
+from conav.core.errors import InputError
+from conav.core.geometry import wrap_angle
+from conav.core.types import Action, Episode, Observation, Pose
+from conav.sim.navigability import NavGrid
+from conav.sim.render import Renderer, make_renderer
+from conav.sim.scene import Scene
+
+#: longest sub-step (metres) at which a forward move is checked against the grid
+SUB_STEP = 0.025
+#: robots 1.. get start headings at least this far (degrees) from every earlier robot's
+MIN_YAW_SEPARATION_DEG = 20.0
+
+
+def start_yaws(first_yaw: float, num_robots: int, rng: np.random.Generator) -> list[float]:
+    """Robot 0 keeps ``first_yaw``; the others draw uniform yaws in [0, 2 pi), redrawn while within
+    20 degrees of an earlier robot's."""
+    sep = math.radians(MIN_YAW_SEPARATION_DEG)
+    yaws = [float(first_yaw)]
+    for _ in range(1, num_robots):
+        for _attempt in range(1000):
+            y = float(rng.uniform(0.0, 2.0 * math.pi))
+            if all(abs(wrap_angle(y - o)) >= sep for o in yaws):
+                break
+        yaws.append(y)
+    return yaws
+
+
+class MultiRobotSim:
+    """The embedded simulator, implementing :class:`conav.core.interfaces.MultiRobotEnv`."""
+
+    def __init__(
+        self,
+        scene: Scene,
+        config: TeamConfig,
+        renderer: Renderer | None = None,
+        navgrid: NavGrid | None = None,
+    ) -> None:
+        self.scene = scene
+        self.config = config
+        self._own_renderer = renderer is None
+        self.renderer = renderer if renderer is not None else make_renderer(scene)
+        rc = config.robot
+        self.navgrid = (
+            navgrid
+            if navgrid is not None
+            else NavGrid.build(scene, robot_radius=rc.radius, robot_height=rc.height, renderer=self.renderer)
+        )
+        self._episode: Episode | None = None
+        self._poses: list[Pose] = []
+        self._believed: list[Pose] = []
+        self._pitches: list[float] = []
+        self._paths: list[list[tuple[float, float]]] = []
+        self._collided: list[bool] = []
+        self._step = 0
+        self._stop_robot: int | None = None
+        self._over = True
+        self._noise_rng = np.random.default_rng(0)
+
+    # ------------------------------------------------------------ properties
+    @property
+    def num_robots(self) -> int:
+        return len(self._poses)
+
+    @property
+    def episode_over(self) -> bool:
+        return self._over
+
+    @property
+    def step_count(self) -> int:
+        return self._step
+
+    @property
+    def stop_called(self) -> bool:
+        return self._stop_robot is not None
+
+    @property
+    def stop_robot(self) -> int | None:
+        """Lowest id of the robots that issued STOP (None when nobody did)."""
+        return self._stop_robot
+
+    @property
+    def true_poses(self) -> list[Pose]:
+        return list(self._poses)
+
+    @property
+    def believed_poses(self) -> list[Pose]:
+        return list(self._believed)
+
+    @property
+    def pitches(self) -> list[float]:
+        return list(self._pitches)
+
+    @property
+    def paths(self) -> list[list[tuple[float, float]]]:
+        """True (x, y) per robot per step, start included."""
+        return [list(p) for p in self._paths]
+
+    @property
+    def episode(self) -> Episode | None:
+        return self._episode
+
+    def path_lengths(self) -> list[float]:
+        out = []
+        for p in self._paths:
+            a = np.asarray(p, dtype=np.float64)
+            out.append(float(np.hypot(*np.diff(a, axis=0).T).sum()) if len(a) > 1 else 0.0)
+        return out
+
+    # ----------------------------------------------------------------- reset
+    def reset(self, episode: Episode, num_robots: int, seed: int) -> list[Observation]:
+        if num_robots < 1:
+            raise InputError(f"simulator: num_robots must be >= 1, got {num_robots}")
+        self._episode = episode
+        rng = np.random.default_rng(seed)
+        x, y = float(episode.start_position[0]), float(episode.start_position[1])
+        yaws = start_yaws(episode.start_yaw, num_robots, rng)
+        self._poses = [Pose(x, y, wrap_angle(yw)) for yw in yaws]
+        self._believed = list(self._poses)
+        self._pitches = [0.0] * num_robots
+        self._paths = [[(x, y)] for _ in range(num_robots)]
+        self._collided = [False] * num_robots
+        self._step = 0
+        self._stop_robot = None
+        self._over = False
+        # odometry noise has its own stream so that it never changes the start headings
+        self._noise_rng = np.random.default_rng([seed, 1])
+        return self._observe()
+
+    def place(self, robot_id: int, pose: Pose, pitch: float | None = None) -> None:
+        """Teleport a robot (true and believed pose) for scripted scenarios; paths are not extended."""
+        if not 0 <= robot_id < self.num_robots:
+            raise InputError(f"simulator: no robot {robot_id} (team of {self.num_robots})")
+        self._poses[robot_id] = pose
+        self._believed[robot_id] = pose
+        if pitch is not None:
+            self._pitches[robot_id] = float(pitch)
+
+    # ------------------------------------------------------------------ step
+    def step(self, actions: Sequence[Action]) -> list[Observation]:
+        if self._over:
+            raise RuntimeError("simulator: step() after the episode is over; call reset()")
+        if len(actions) != self.num_robots:
+            raise InputError(f"simulator: got {len(actions)} actions for {self.num_robots} robots")
+        acts = [Action(int(a)) for a in actions]
+        self._step += 1
+        stoppers = [i for i, a in enumerate(acts) if a == Action.STOP]
+        if stoppers:
+            self._stop_robot = stoppers[0]
+            self._collided = [False] * self.num_robots
+            self._over = True
+        else:
+            for i, a in enumerate(acts):
+                self._apply(i, a)
+            if self._step >= self.config.max_steps:
+                self._over = True
+        for i, p in enumerate(self._poses):
+            self._paths[i].append((p.x, p.y))
+        return self._observe()
+
+    def _apply(self, i: int, action: Action) -> None:
+        rc = self.config.robot
+        pose = self._poses[i]
+        self._collided[i] = False
+        if action == Action.MOVE_FORWARD:
+            nx, ny, dist = self._move(i, pose, rc.forward_step)
+            self._collided[i] = dist < rc.forward_step - 1e-9
+            self._poses[i] = Pose(nx, ny, pose.yaw)
+            self._odometry_move(i, dist)
+        elif action in (Action.TURN_LEFT, Action.TURN_RIGHT):
+            d = rc.turn if action == Action.TURN_LEFT else -rc.turn
+            self._poses[i] = Pose(pose.x, pose.y, wrap_angle(pose.yaw + d))
+            self._odometry_turn(i, d)
+        elif action in (Action.LOOK_UP, Action.LOOK_DOWN):
+            d = rc.tilt if action == Action.LOOK_UP else -rc.tilt
+            lo, hi = math.radians(rc.min_pitch_deg), math.radians(rc.max_pitch_deg)
+            self._pitches[i] = float(np.clip(self._pitches[i] + d, lo, hi))
+
+    def _move(self, i: int, pose: Pose, length: float) -> tuple[float, float, float]:
+        """End point of a forward move: the last free sub-step along the heading, and its length."""
+        n = max(1, int(math.ceil(length / SUB_STEP - 1e-9)))
+        s = np.arange(1, n + 1) * (length / n)
+        pts = np.stack([pose.x + s * math.cos(pose.yaw), pose.y + s * math.sin(pose.yaw)], axis=1)
+        free = self.navgrid.navigable_at(pts)
+        if self.config.robots_collide and self.num_robots > 1:
+            free &= self._clear_of_robots(i, pose, pts)
+        blocked = np.flatnonzero(~free)
+        k = n if len(blocked) == 0 else int(blocked[0])
+        if k == 0:
+            return pose.x, pose.y, 0.0
+        return float(pts[k - 1, 0]), float(pts[k - 1, 1]), float(s[k - 1])
+
+    def _clear_of_robots(self, i: int, pose: Pose, pts: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """Sub-steps that do not bring robot i within 2 radii of another robot (moving away is allowed,
+        so that robots sharing the start position can separate). Robots are moved in id order."""
+        gap = 2.0 * self.config.robot.radius
+        others = np.array([[p.x, p.y] for j, p in enumerate(self._poses) if j != i], dtype=np.float64)
+        d_new = np.linalg.norm(pts[:, None, :] - others[None, :, :], axis=2)  # (n, R-1)
+        d_old = np.linalg.norm(others - np.array([pose.x, pose.y]), axis=1)[None, :]
+        bad = (d_new < gap) & (d_new < d_old - 1e-9)
+        return np.asarray(~bad.any(axis=1), dtype=bool)
+
+    # -------------------------------------------------------------- odometry
+    def _odometry_move(self, i: int, dist: float) -> None:
+        b = self._believed[i]
+        x = b.x + dist * math.cos(b.yaw)
+        y = b.y + dist * math.sin(b.yaw)
+        sigma = self.config.odometry_noise * dist
+        if sigma > 0:
+            e = self._noise_rng.normal(0.0, sigma, size=2)
+            x += float(e[0])
+            y += float(e[1])
+        self._believed[i] = Pose(x, y, b.yaw)
+
+    def _odometry_turn(self, i: int, delta: float) -> None:
+        b = self._believed[i]
+        yaw = b.yaw + delta
+        sigma = self.config.odometry_noise * abs(delta)
+        if sigma > 0:
+            yaw += float(self._noise_rng.normal(0.0, sigma))
+        self._believed[i] = Pose(b.x, b.y, wrap_angle(yaw))
+
+    # ----------------------------------------------------------- observation
+    def _observe(self) -> list[Observation]:
+        assert self._episode is not None
+        sc = self.config.sensor
+        intr = sc.intrinsics
+        cam_h = self.config.robot.camera_height
+        out = []
+        for i, pose in enumerate(self._poses):
+            frame = self.renderer.render(
+                pose, cam_h, self._pitches[i], intr, min_depth=sc.min_depth, max_depth=sc.max_depth
+            )
+            out.append(
+                Observation(
+                    robot_id=i,
+                    step=self._step,
+                    rgb=frame.rgb,
+                    depth=frame.depth,
+                    instance=frame.instance,
+                    pose=self._believed[i],
+                    true_pose=pose,
+                    camera_height=cam_h,
+                    camera_pitch=self._pitches[i],
+                    intrinsics=intr,
+                    target_category=self._episode.object_category,
+                    collided=self._collided[i],
+                )
+            )
+        return out
+
+    def close(self) -> None:
+        if self._own_renderer:
+            self.renderer.close()
