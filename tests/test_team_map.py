@@ -318,3 +318,41 @@ def test_bad_inputs() -> None:
     obs.robot_id = 3
     with pytest.raises(ValueError, match="robot_id"):
         tm.update(obs, [], "chair")
+
+
+def test_rendered_house_frames_map_consistently() -> None:
+    """Integration with the simulator's renderer: oracle detections land on the object's footprint."""
+    pytest.importorskip("embreex")
+    from conav.perception.oracle import OracleDetector, instance_category_table
+    from conav.sim.procedural import generate_house
+    from conav.sim.render import EmbreeRenderer
+
+    scene = generate_house(3)
+    room = scene.rooms[0]
+    x0, y0, x1, y1 = room.rect
+    geo = MapGeometry.centred((x0 + x1) / 2, (y0 + y1) / 2, 24.0, 0.05)
+    tm = TeamMap(geo, CFG, 1, floor_z=scene.floor_z)
+    det = OracleDetector(instance_category_table(scene.instances.values()))
+    renderer = EmbreeRenderer(scene, threads=1)
+    try:
+        for k in range(3):
+            pose = Pose((x0 + x1) / 2, (y0 + y1) / 2, 0.3 * k)
+            res = renderer.render(pose, 0.88, PITCH, K_DEFAULT)
+            obs = observation(res.depth, res.rgb, res.instance, pose=pose, pitch=PITCH, target="bed")
+            tm.update(obs, det.detect(obs), "bed")
+    finally:
+        renderer.close()
+    beds = [t for t in tm.snapshot().targets if t.category == "bed"]
+    assert beds and beds[0].confirmed
+    bed = next(i for i in scene.instances.values() if i.goal_category == "bed")
+    xs, ys = geo.cell_to_world(beds[0].cells[:, 0], beds[0].cells[:, 1])
+    tol = 0.08
+    assert xs.min() >= bed.bbox_min[0] - tol and xs.max() <= bed.bbox_max[0] + tol
+    assert ys.min() >= bed.bbox_min[1] - tol and ys.max() <= bed.bbox_max[1] + tol
+    assert tm.obstacle.sum() > 100 and tm.floor.sum() > 300
+    # no floor seen under the bed (its footprint shrunk by 10 cm)
+    (r0, r1), (c0, c1) = geo.world_to_cell(
+        [bed.bbox_min[0] + 0.1, bed.bbox_max[0] - 0.1], [bed.bbox_min[1] + 0.1, bed.bbox_max[1] - 0.1]
+    )
+    assert not tm.floor[r0:r1, c0:c1].any()
+    assert tm.obstacle[r0:r1, c0:c1].any()
