@@ -1,0 +1,105 @@
+"""Episode sources for the CLI and evaluation: generate Habitat-format datasets, or load episodes from a
+dataset or generate them on the fly from scene specs.
+
+Every scene gets its own generator, seeded from ``(seed, crc32(scene_id))``: a scene's episodes depend on
+the seed and the scene only, not on which other scenes are listed or in which order, so
+``conav episodes generate --scenes procedural:0-9`` and on-the-fly episodes for ``procedural:3`` agree.
+Episodes are generated one after the other from that generator (see :mod:`conav.sim.episodes`), so the
+first K episodes of a scene are the same whether K or more are asked for.
+"""
+
+from __future__ import annotations
+
+import zlib
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from conav.core.errors import InputError
+from conav.core.types import Episode
+from conav.sim.episodes import generate_episodes
+from conav.sim.habitat_dataset import read_dataset, resolve_scene_path, write_dataset
+from conav.sim.navigability import NavGrid
+from conav.sim.render import make_renderer
+from conav.sim.scenes import load_scene, parse_scene_specs
+
+#: episodes per scene when generating on the fly and no count is given
+DEFAULT_EPISODES_PER_SCENE = 10
+#: where habitat-style relative scene ids are looked up when no scenes folder is given
+DEFAULT_SCENES_DIR = "data/scene_datasets"
+
+
+def scene_rng(seed: int, scene_id: str) -> np.random.Generator:
+    """The generator of one scene's episodes, independent of every other scene's."""
+    if seed < 0:
+        raise InputError(f"seed must be >= 0, got {seed}")
+    return np.random.default_rng(np.random.SeedSequence([int(seed), zlib.crc32(scene_id.encode("utf-8"))]))
+
+
+def episodes_for_scene(spec: str, count: int, seed: int) -> list[Episode]:
+    """The first ``count`` episodes of the scene ``spec`` for ``seed``."""
+    scene = load_scene(spec)
+    renderer = make_renderer(scene)
+    try:
+        navgrid = NavGrid.build(scene, renderer=renderer)
+        return generate_episodes(scene, count, scene_rng(seed, scene.scene_id), navgrid, renderer)
+    finally:
+        renderer.close()
+
+
+def generate_dataset(
+    scene_specs: str,
+    per_scene: int,
+    out_dir: Path,
+    seed: int = 0,
+    split: str = "val",
+    progress: bool = True,
+) -> Path:
+    """Generate ``per_scene`` episodes in every scene of ``scene_specs``; write them in Habitat format.
+
+    Returns the path of the dataset's index file ``{out_dir}/{split}/{split}.json.gz``.
+    """
+    if per_scene < 1:
+        raise InputError(f"--per-scene must be >= 1, got {per_scene}")
+    specs = parse_scene_specs(scene_specs)
+    episodes: list[Episode] = []
+    for spec in tqdm(specs, desc="episodes", unit="scene", disable=not progress):
+        episodes.extend(episodes_for_scene(spec, per_scene, seed))
+    return write_dataset(Path(out_dir), split, episodes)
+
+
+def _is_dataset(source: str) -> bool:
+    p = Path(source)
+    return p.is_dir() or (p.is_file() and (source.endswith(".json.gz") or source.endswith(".json")))
+
+
+def load_episodes(
+    spec_or_dir: str,
+    episodes_per_scene: int | None,
+    seed: int,
+    scenes_dir: str | None = None,
+) -> list[tuple[str, Episode]]:
+    """``(scene spec to load, episode)`` pairs from a Habitat dataset or generated for scene specs.
+
+    ``spec_or_dir`` is a dataset folder or ``.json.gz`` file (its first ``episodes_per_scene`` episodes
+    of each scene, all when None; scan ids are resolved against ``scenes_dir``, default
+    ``data/scene_datasets``), or scene specs such as ``procedural:0-9`` (``episodes_per_scene`` episodes
+    generated per scene, default 10).
+    """
+    if episodes_per_scene is not None and episodes_per_scene < 1:
+        raise InputError(f"--episodes-per-scene must be >= 1, got {episodes_per_scene}")
+    if _is_dataset(spec_or_dir):
+        counts: dict[str, int] = {}
+        out: list[tuple[str, Episode]] = []
+        root = scenes_dir or DEFAULT_SCENES_DIR
+        for ep in read_dataset(Path(spec_or_dir)):
+            n = counts.get(ep.scene_id, 0)
+            if episodes_per_scene is None or n < episodes_per_scene:
+                out.append((resolve_scene_path(ep.scene_id, root), ep))
+            counts[ep.scene_id] = n + 1
+        return out
+    count = DEFAULT_EPISODES_PER_SCENE if episodes_per_scene is None else episodes_per_scene
+    return [
+        (spec, ep) for spec in parse_scene_specs(spec_or_dir) for ep in episodes_for_scene(spec, count, seed)
+    ]
