@@ -35,10 +35,12 @@ def frame(
 
 def test_projector_matches_core_backprojection() -> None:
     pose = Pose(1.0, -0.5, 0.7)
-    depth, _, _ = render(WALL_ROOM, pose, PITCH)
+    depth, rgb, _ = render(WALL_ROOM, pose, PITCH)
     depth[::7, ::5] = 0.0
     pts, valid = backproject_depth(depth, K_DEFAULT, pose, 0.88, PITCH, floor_z=0.3, stride=2)
-    fr = FrameProjector(K_DEFAULT, 2).project(depth, pose, 0.88, PITCH, floor_z=0.3)
+    proj = FrameProjector(K_DEFAULT, 2)
+    fr = proj.project(depth, pose, 0.88, PITCH, floor_z=0.3)
+    assert np.array_equal(proj.gather(rgb, fr.pixels), rgb[::2, ::2].reshape(-1, 3)[fr.pixels])
     assert np.array_equal(np.flatnonzero(valid), fr.pixels)
     got = np.stack([fr.x, fr.y, fr.z], axis=1)
     assert np.allclose(got, pts[valid], atol=1e-5)

@@ -45,9 +45,11 @@ class FrameProjector:
         self.stride = stride
         self._rays = pixel_rays(intrinsics, stride)
         self._by_pitch: dict[float, NDArray[np.float32]] = {}
-        h = len(range(0, intrinsics.height, stride))
-        w = len(range(0, intrinsics.width, stride))
-        self.sampled_shape = (h, w)
+        vs = np.arange(0, intrinsics.height, stride)
+        us = np.arange(0, intrinsics.width, stride)
+        self.sampled_shape = (len(vs), len(us))
+        #: full-image flat index of every sampled pixel
+        self.full_index = (vs[:, None] * intrinsics.width + us[None, :]).ravel().astype(np.intp)
 
     def _directions(self, pitch: float) -> NDArray[np.float32]:
         """Ray directions for yaw 0 (world axes), shape (3, N), cached per pitch."""
@@ -67,6 +69,14 @@ class FrameProjector:
         sub = image[::s, ::s]
         return sub.reshape((-1,) + sub.shape[2:])
 
+    def gather(self, image: NDArray[G], pixels: NDArray[np.intp]) -> NDArray[G]:
+        """Values of a full-size image at sampled pixels ``pixels`` (as in ``ProjectedFrame.pixels``).
+
+        Equal to ``sample(image)[pixels]`` but reads only those pixels.
+        """
+        flat = image.reshape((-1,) + image.shape[2:])
+        return flat[self.full_index[pixels]]
+
     def project(
         self,
         depth: NDArray[np.floating],
@@ -80,7 +90,7 @@ class FrameProjector:
                 f"depth image has shape {depth.shape}, the camera model "
                 f"{(self.intrinsics.height, self.intrinsics.width)}"
             )
-        d = self.sample(depth).astype(np.float32, copy=False)
+        d = depth.reshape(-1)[self.full_index].astype(np.float32, copy=False)
         pixels = np.flatnonzero(d > 0)
         dv = d[pixels]
         dirs = self._directions(camera_pitch)

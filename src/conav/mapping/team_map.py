@@ -114,7 +114,7 @@ class TeamMap:
         pix = frame.pixels[keep]
         lay = self.layout
         vox = cell * lay.layers + layer
-        colours = proj.sample(obs.rgb)[pix] if obs.rgb is not None else None
+        colours = proj.gather(obs.rgb, pix) if obs.rgb is not None else None
         upd = self._robots[rid].integrate(vox, colours)
 
         new = upd.new
@@ -158,7 +158,7 @@ class TeamMap:
         for det in detections:
             if det.mask.shape != obs.depth.shape:
                 raise ValueError(f"detection mask shape {det.mask.shape} != depth shape {obs.depth.shape}")
-            sel = np.flatnonzero(proj.sample(det.mask)[pix])
+            sel = np.flatnonzero(proj.gather(det.mask, pix))
             if len(sel) == 0:
                 continue
             if det.category in self.categories:
