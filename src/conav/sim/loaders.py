@@ -160,7 +160,7 @@ def estimate_floor_z(vertices: NDArray[np.floating], faces: NDArray[np.integer],
 
     Upward triangle area is histogrammed in 5 cm bins of height; the floor is the lowest bin holding at
     least 30 % of the largest bin's area, moved to the local maximum next to it, refined as the
-    area-weighted mean height of that bin and its neighbours.
+    area-weighted median height of that bin and its neighbours.
     """
     tri = np.asarray(vertices, dtype=np.float64)[faces]
     n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
@@ -178,7 +178,11 @@ def estimate_floor_z(vertices: NDArray[np.floating], faces: NDArray[np.integer],
     while k + 1 < len(hist) and hist[k + 1] > hist[k]:
         k += 1
     sel = np.abs(idx - k) <= 1
-    return float(np.average(z[sel], weights=w[sel]))
+    # weighted median: small raised patches (rugs, stray triangles) near the floor do not move it
+    zs, ws = z[sel], w[sel]
+    order = np.argsort(zs, kind="stable")
+    cum = np.cumsum(ws[order])
+    return float(zs[order][int(np.searchsorted(cum, 0.5 * cum[-1]))])
 
 
 def _base_name(path: Path) -> str:
