@@ -143,11 +143,15 @@ def compute_field(
     resolution: float,
     box: Box | None = None,
     max_dist: float | None = None,
+    clearance: float = 0.0,
 ) -> DistanceField:
     """Distance field from one or more source cells ((row, col) or (N, 2)); sources count as traversible.
 
     ``max_dist`` (metres) stops the march there (narrow band): farther cells are ``inf``. Sources outside
-    ``box`` are ignored; with none inside, every cell is ``inf``.
+    ``box`` are ignored; with none inside, every cell is ``inf``. With ``clearance`` > 0 (metres), cells
+    closer than that to a non-traversible cell are slower to cross (down to half speed at the edge), so
+    that paths keep away from walls instead of hugging the inflated obstacles; the values are then
+    travel costs in metres of open floor, slightly above the geodesic distance near walls.
     """
     shape = (int(traversible.shape[0]), int(traversible.shape[1]))
     src = np.asarray(sources, dtype=np.int64).reshape(-1, 2)
@@ -166,7 +170,13 @@ def compute_field(
         values[:] = 0.0
         return DistanceField(values, (r0, r1, c0, c1), shape, resolution)
     kwargs = {} if max_dist is None else {"narrow": float(max_dist)}
-    dist = skfmm.distance(np.ma.MaskedArray(phi, ~free), dx=resolution, order=1, **kwargs)
+    masked = np.ma.MaskedArray(phi, ~free)
+    if clearance > 0.0:
+        near = cv2.distanceTransform(free.view(np.uint8), cv2.DIST_L2, 3) * resolution
+        speed = 1.0 / (1.0 + np.clip((clearance - near) / clearance, 0.0, 1.0))
+        dist = skfmm.travel_time(masked, speed, dx=resolution, order=1, **kwargs)
+    else:
+        dist = skfmm.distance(masked, dx=resolution, order=1, **kwargs)
     if np.ma.isMaskedArray(dist):
         values = np.asarray(dist.filled(np.inf), dtype=np.float64)
     else:

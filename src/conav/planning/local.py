@@ -1,0 +1,526 @@
+"""Local policy: FMM path on the team's obstacle map to a long-term goal, turned into discrete actions.
+
+Per robot and step (``FmmLocalPolicy.act``):
+
+1. bring the camera to the cruise pitch (LOOK_DOWN / LOOK_UP) before anything else;
+2. play a queued stuck-recovery manoeuvre, if any;
+3. decide "reached" (frontier/sample goals: within ``goal_radius``) or STOP (target goals with
+   ``stop_at_goal``: within ``stop_radius`` of the stopping point; STOP is never returned otherwise);
+4. keep a geodesic distance field *from the goal* (scikit-fmm on the inflated obstacle map, cropped to
+   the known area plus a margin); it is recomputed only when the goal changes, every ``replan_every``
+   steps, after a collision, or when a newly seen obstacle cuts the path ahead;
+5. walk down the field from the robot's cell to a local goal about ``lookahead`` ahead and turn towards
+   it (beyond ``heading_tolerance_deg``) or move forward;
+6. close to a target goal, search the short action sequences (turns + up to 4 forward steps) that end
+   within ``stop_radius`` of the stopping point, since 0.25 m steps and 30° turns rarely land there by
+   themselves;
+7. detect being stuck (less than 5 cm of motion over ``stuck_steps`` navigation steps, or 3 collisions
+   in a row) and recover: turn 90° towards the freer side (or turn around on a repeat) and drive on.
+
+Goals off the map's known area are planned to through its border; goals with no path are replaced by
+the reachable cell nearest to them.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from conav.core.config import LocalPolicyConfig, RobotConfig
+from conav.core.geometry import MapGeometry, wrap_angle
+from conav.core.interfaces import Goal, MapSnapshot
+from conav.core.types import Action, Pose
+from conav.planning.geodesic import (
+    DEFAULT_MARGIN_CELLS,
+    Box,
+    DistanceField,
+    compute_field,
+    crop_box,
+    disk,
+    inflate,
+    open_around,
+    radius_cells,
+    traversible_grid,
+)
+
+#: less motion than this (m) over ``stuck_steps`` navigation steps means stuck
+STUCK_MOTION = 0.05
+#: this many collisions in a row means stuck
+STUCK_COLLISIONS = 3
+#: at most this many forward steps in the final approach search (12^4 sequences at 30° turns)
+APPROACH_MAX_MOVES = 4
+#: the final approach ends this much inside ``stop_radius`` (m), so that STOP is safely within it
+APPROACH_MARGIN = 0.02
+#: replans towards the same goal march only this much (m) beyond the robot's previous distance
+NARROW_BAND_SLACK = 2.0
+#: paths are pushed this far (m) away from the inflated obstacles where there is room (see compute_field)
+PATH_CLEARANCE = 0.25
+
+
+@dataclass
+class LocalDecision:
+    """The action for one robot at one step, and what the team loop should know about it."""
+
+    action: Action
+    reached: bool = False
+    stuck: bool = False
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class _Plan:
+    field: DistanceField
+    goal_key: tuple[str, int, int]
+    #: the cell(s) the field was computed from (the goal, or its reachable substitute)
+    source: tuple[int, int]
+    substitute: bool
+    step: int
+
+
+class FmmLocalPolicy:
+    """FMM path following with replanning, final approach and stuck recovery. One instance per robot."""
+
+    def __init__(
+        self, local: LocalPolicyConfig, robot: RobotConfig, margin_cells: int = DEFAULT_MARGIN_CELLS
+    ) -> None:
+        self.cfg = local
+        self.robot = robot
+        self.margin = margin_cells
+        self.reset()
+
+    def reset(self) -> None:
+        self._plan: _Plan | None = None
+        self._step = 0
+        self._history: deque[tuple[float, float]] = deque(maxlen=self.cfg.stuck_steps + 1)
+        self._recovery: list[Action] = []
+        self._collisions_in_row = 0
+        self._stuck_events = 0
+        self._last_action: Action | None = None
+        #: robot-centre cells ruled out by this robot's own collisions (on top of the team map's marks)
+        self._bumps: NDArray[np.bool_] | None = None
+        self.counters = {"steps": 0, "replans": 0, "fields": 0, "collisions": 0, "stuck": 0}
+
+    # ------------------------------------------------------------------ main entry
+    def act(
+        self,
+        pose: Pose,
+        pitch: float,
+        goal: Goal,
+        snapshot: MapSnapshot,
+        collided: bool,
+        stop_at_goal: bool,
+        traversible: NDArray[np.bool_] | None = None,
+    ) -> LocalDecision:
+        """The next action. ``pitch`` in radians; ``traversible`` may pass a precomputed
+        ``traversible_grid(snapshot, local.inflation_radius)`` to save its computation."""
+        decision = self._act(pose, pitch, goal, snapshot, collided, stop_at_goal, traversible)
+        self._last_action = decision.action
+        return decision
+
+    def _act(
+        self,
+        pose: Pose,
+        pitch: float,
+        goal: Goal,
+        snapshot: MapSnapshot,
+        collided: bool,
+        stop_at_goal: bool,
+        traversible: NDArray[np.bool_] | None,
+    ) -> LocalDecision:
+        self._step += 1
+        self.counters["steps"] += 1
+        if collided:
+            self.counters["collisions"] += 1
+            self._collisions_in_row += 1
+            if self._last_action == Action.MOVE_FORWARD:
+                self._mark_bump(pose, snapshot)
+        else:
+            self._collisions_in_row = 0
+
+        tilt = self._pitch_action(pitch)
+        if tilt is not None:
+            return LocalDecision(tilt, info={"mode": "pitch"})
+
+        if self._recovery:
+            if collided and self._last_recovery_was_forward:
+                self._recovery.clear()
+            else:
+                action = self._recovery.pop(0)
+                self._last_recovery_was_forward = action == Action.MOVE_FORWARD
+                return LocalDecision(action, info={"mode": "recovery"})
+
+        geo = snapshot.geometry
+        dist_goal = math.hypot(goal.xy[0] - pose.x, goal.xy[1] - pose.y)
+        if goal.kind == "hold":
+            self._history.clear()
+            return LocalDecision(Action.TURN_LEFT, info={"mode": "hold"})
+        is_target = goal.kind == "target" and stop_at_goal
+        if is_target and dist_goal <= self.cfg.stop_radius:
+            self._history.clear()
+            return LocalDecision(Action.STOP, reached=True, info={"mode": "stop", "distance": dist_goal})
+
+        if traversible is None:
+            traversible = traversible_grid(snapshot, self.cfg.inflation_radius)
+        cell = geo.pose_cell(pose)
+        open_r = radius_cells(self.cfg.inflation_radius, geo.resolution)
+        if self._bumps is not None:
+            traversible = traversible & ~self._bumps
+        trav = open_around(traversible, snapshot.obstacle, cell, open_r)
+
+        replanned = self._ensure_plan(goal, cell, snapshot, trav, collided)
+        plan = self._plan
+        assert plan is not None
+        here = plan.field.value(cell)
+        info: dict[str, Any] = {
+            "mode": "navigate",
+            "replanned": replanned,
+            "geodesic": here,
+            "substitute": plan.substitute,
+        }
+
+        if not is_target:
+            reached = self._reached(pose, goal, plan, here, geo)
+            if reached:
+                self._history.clear()
+                info["mode"] = "reached"
+                return LocalDecision(Action.TURN_LEFT, reached=True, info=info)
+
+        if is_target and dist_goal <= APPROACH_MAX_MOVES * self.robot.forward_step + self.cfg.stop_radius:
+            approach = self._approach(pose, goal.xy, snapshot)
+            if approach is not None:
+                info["mode"] = "approach"
+                return self._navigation_step(approach, pose, snapshot, info)
+
+        path = _descend(plan.field, cell, 2 * max(1, round(self.cfg.lookahead / geo.resolution)))
+        if self._path_blocked(path, trav) and not replanned:
+            self._replan(goal, cell, snapshot, trav)
+            info["replanned"] = True
+            plan = self._plan
+            assert plan is not None
+            path = _descend(plan.field, cell, 2 * max(1, round(self.cfg.lookahead / geo.resolution)))
+        if len(path) <= 1 and not math.isfinite(plan.field.value(cell)):
+            info["mode"] = "blocked"
+            return self._navigation_step(Action.TURN_LEFT, pose, snapshot, info)
+        sight = _clear_window(snapshot, pose, self.cfg.lookahead + geo.resolution, self.robot.radius)
+        lr, lc = _local_goal(path, self.cfg.lookahead / geo.resolution, pose, geo, sight)
+        if (lr, lc) == cell:
+            target_xy = goal.xy if not plan.substitute else _centre(geo, plan.source)
+        else:
+            x, y = geo.cell_to_world(lr, lc)
+            target_xy = (float(x), float(y))
+        info["local_goal"] = target_xy
+        return self._navigation_step(self._steer(pose, target_xy), pose, snapshot, info)
+
+    # ------------------------------------------------------------------ pieces
+    _last_recovery_was_forward = False
+
+    def _pitch_action(self, pitch: float) -> Action | None:
+        tilt = self.robot.tilt
+        err = math.radians(self.cfg.cruise_pitch_deg) - pitch
+        if abs(err) < tilt / 2 - 1e-6:
+            return None
+        if err < 0 and pitch - tilt >= math.radians(self.robot.min_pitch_deg) - 1e-6:
+            return Action.LOOK_DOWN
+        if err > 0 and pitch + tilt <= math.radians(self.robot.max_pitch_deg) + 1e-6:
+            return Action.LOOK_UP
+        return None
+
+    def _reached(self, pose: Pose, goal: Goal, plan: _Plan, here: float, geo: MapGeometry) -> bool:
+        radius = self.cfg.goal_radius
+        res = geo.resolution
+        if plan.substitute:
+            sx, sy = _centre(geo, plan.source)
+            return math.hypot(sx - pose.x, sy - pose.y) <= radius
+        if math.hypot(goal.xy[0] - pose.x, goal.xy[1] - pose.y) > radius:
+            return False
+        # a goal behind a thin wall is not reached: require a short path too (when one is known)
+        return not math.isfinite(here) or here <= 2.0 * radius + 2 * res
+
+    def _ensure_plan(
+        self, goal: Goal, cell: tuple[int, int], snap: MapSnapshot, trav: NDArray[np.bool_], collided: bool
+    ) -> bool:
+        geo = snap.geometry
+        gr, gc = geo.world_to_cell(goal.xy[0], goal.xy[1])
+        key = (goal.kind, int(gr), int(gc))
+        plan = self._plan
+        if (
+            plan is None
+            or plan.goal_key != key
+            or collided
+            or self._step - plan.step >= self.cfg.replan_every
+            or not math.isfinite(plan.field.value(cell))
+        ):
+            self._replan(goal, cell, snap, trav)
+            return True
+        return False
+
+    def _replan(self, goal: Goal, cell: tuple[int, int], snap: MapSnapshot, trav: NDArray[np.bool_]) -> None:
+        geo = snap.geometry
+        res = geo.resolution
+        gr, gc = (int(v) for v in geo.world_to_cell(goal.xy[0], goal.xy[1]))
+        key = (goal.kind, gr, gc)
+        box = crop_box(geo.shape, snap.known_bbox, self.margin, include=[cell])
+        r0, r1, c0, c1 = box
+        # a goal off the planning crop is approached through the crop's border
+        goal_cell = (min(max(gr, r0), r1 - 1), min(max(gc, c0), c1 - 1))
+        prev = self._plan
+        if prev is not None and prev.goal_key == key and prev.substitute and trav[prev.source]:
+            # still no path to this goal, most likely: keep heading for the substitute found last time
+            fld = compute_field(trav, prev.source, res, box, clearance=PATH_CLEARANCE)
+            self.counters["fields"] += 1
+            if math.isfinite(fld.value(cell)):
+                self.counters["replans"] += 1
+                self._plan = _Plan(fld, key, prev.source, True, self._step)
+                return
+        sources = _goal_sources(goal_cell, trav, radius_cells(self.cfg.inflation_radius, res) + 2)
+        band = None
+        if prev is not None and prev.goal_key == key and not prev.substitute:
+            # same goal: the robot is about as far as last time, so march only a band around that
+            before = prev.field.value(cell)
+            if math.isfinite(before):
+                band = before + NARROW_BAND_SLACK
+        fld = compute_field(trav, sources, res, box, max_dist=band, clearance=PATH_CLEARANCE)
+        self.counters["fields"] += 1
+        if band is not None and not math.isfinite(fld.value(cell)):
+            fld = compute_field(trav, sources, res, box, clearance=PATH_CLEARANCE)
+            self.counters["fields"] += 1
+        source, substitute = goal_cell, False
+        if not math.isfinite(fld.value(cell)):
+            # no path: go to the reachable cell nearest the goal instead
+            source = _nearest_reachable(trav, cell, goal_cell, res, box)
+            fld = compute_field(trav, source, res, box, clearance=PATH_CLEARANCE)
+            self.counters["fields"] += 2
+            substitute = True
+        self.counters["replans"] += 1
+        self._plan = _Plan(fld, key, source, substitute, self._step)
+
+    def _mark_bump(self, pose: Pose, snap: MapSnapshot) -> None:
+        """Rule out robot-centre cells around the contact point just ahead of a failed forward step."""
+        geo = snap.geometry
+        if self._bumps is None or self._bumps.shape != geo.shape:
+            self._bumps = np.zeros(geo.shape, dtype=bool)
+        reach = self.robot.radius + geo.resolution
+        rr, cc = geo.world_to_cell(pose.x + reach * math.cos(pose.yaw), pose.y + reach * math.sin(pose.yaw))
+        r, c = int(rr), int(cc)
+        k = radius_cells(self.cfg.inflation_radius, geo.resolution)
+        a0, a1 = max(0, r - k), min(geo.rows, r + k + 1)
+        b0, b1 = max(0, c - k), min(geo.cols, c + k + 1)
+        if a0 >= a1 or b0 >= b1:
+            return
+        d = disk(k)[a0 - (r - k) : a1 - (r - k), b0 - (c - k) : b1 - (c - k)].astype(bool)
+        self._bumps[a0:a1, b0:b1] |= d
+
+    def _path_blocked(self, path: list[tuple[int, int]], trav: NDArray[np.bool_]) -> bool:
+        if len(path) <= 1:
+            return False
+        cells = np.asarray(path[1:])
+        return bool((~trav[cells[:, 0], cells[:, 1]]).any())
+
+    def _steer(self, pose: Pose, target_xy: tuple[float, float]) -> Action:
+        bearing = math.atan2(target_xy[1] - pose.y, target_xy[0] - pose.x)
+        err = wrap_angle(bearing - pose.yaw)
+        tol = math.radians(self.cfg.heading_tolerance_deg)
+        if err > tol:
+            return Action.TURN_LEFT
+        if err < -tol:
+            return Action.TURN_RIGHT
+        return Action.MOVE_FORWARD
+
+    def _navigation_step(
+        self, action: Action, pose: Pose, snap: MapSnapshot, info: dict[str, Any]
+    ) -> LocalDecision:
+        """Record progress, detect being stuck and, if so, start a recovery instead of ``action``."""
+        self._history.append((pose.x, pose.y))
+        info["collisions"] = self.counters["collisions"]
+        stuck = self._collisions_in_row >= STUCK_COLLISIONS
+        if not stuck and len(self._history) == self._history.maxlen:
+            pts = np.asarray(self._history)
+            stuck = bool(np.hypot(*(pts - pts[0]).T).max() < STUCK_MOTION)
+        if not stuck:
+            return LocalDecision(action, info=info)
+        self._stuck_events += 1
+        self.counters["stuck"] += 1
+        self._history.clear()
+        self._collisions_in_row = 0
+        self._plan = None
+        self._recovery = self._recovery_actions(pose, snap)
+        first = self._recovery.pop(0)
+        self._last_recovery_was_forward = first == Action.MOVE_FORWARD
+        info["mode"] = "recovery"
+        info["stuck_events"] = self._stuck_events
+        return LocalDecision(first, stuck=True, info=info)
+
+    def _recovery_actions(self, pose: Pose, snap: MapSnapshot) -> list[Action]:
+        """Turn 90° to the freer side and drive two steps; every second time, turn around instead."""
+        n90 = max(1, round(90.0 / self.robot.turn_deg))
+        step = self.robot.forward_step
+        if self._stuck_events % 2 == 0:
+            n = max(1, round(180.0 / self.robot.turn_deg))
+            return [Action.TURN_LEFT] * n + [Action.MOVE_FORWARD] * 2
+        left = _free_run(snap, pose, pose.yaw + n90 * self.robot.turn, 4 * step, self.robot.radius)
+        right = _free_run(snap, pose, pose.yaw - n90 * self.robot.turn, 4 * step, self.robot.radius)
+        turn = Action.TURN_LEFT if left >= right else Action.TURN_RIGHT
+        return [turn] * n90 + [Action.MOVE_FORWARD] * 2
+
+    def _approach(self, pose: Pose, goal_xy: tuple[float, float], snap: MapSnapshot) -> Action | None:
+        """First action of the cheapest turn/forward sequence ending within ``stop_radius`` of the goal."""
+        r = self.robot
+        k_max = int(180.0 // r.turn_deg)
+        ks = np.arange(-k_max, k_max + 1)
+        if (k_max * r.turn_deg) % 360.0 == 180.0:
+            ks = ks[ks != -k_max]  # +180° and -180° are the same heading
+        radius = self.cfg.stop_radius - APPROACH_MARGIN
+        clear = _clear_window(snap, pose, (APPROACH_MAX_MOVES + 1) * r.forward_step, r.radius)
+        best: tuple[float, int] | None = None
+        for moves in range(1, APPROACH_MAX_MOVES + 1):
+            seqs = np.stack(np.meshgrid(*([ks] * moves), indexing="ij"), axis=-1).reshape(-1, moves)
+            angles = pose.yaw + seqs * r.turn
+            steps = r.forward_step * np.stack([np.cos(angles), np.sin(angles)], axis=-1)
+            pts = np.cumsum(steps, axis=1) + np.array([pose.x, pose.y])
+            end = pts[:, -1]
+            ok = np.hypot(end[:, 0] - goal_xy[0], end[:, 1] - goal_xy[1]) <= radius
+            if not ok.any():
+                continue
+            # the segments must stay clear of obstacles (checked at their ends and midpoints)
+            starts = np.concatenate([np.broadcast_to([pose.x, pose.y], (len(pts), 1, 2)), pts[:, :-1]], 1)
+            mids = (starts + pts) / 2
+            ok &= clear(pts) & clear(mids)
+            if not ok.any():
+                continue
+            turns = np.abs(np.diff(np.concatenate([np.zeros((len(seqs), 1), int), seqs], 1), axis=1))
+            cost = (turns.sum(axis=1) + moves).astype(float)
+            cost[~ok] = np.inf
+            i = int(np.argmin(cost))
+            if best is None or cost[i] < best[0]:
+                best = (float(cost[i]), int(seqs[i, 0]))
+            if best[0] <= moves + 1:
+                break  # more forward steps cannot be cheaper
+        if best is None:
+            return None
+        k = best[1]
+        return Action.MOVE_FORWARD if k == 0 else (Action.TURN_LEFT if k > 0 else Action.TURN_RIGHT)
+
+
+# ---------------------------------------------------------------------- helpers
+def _descend(fld: DistanceField, start: tuple[int, int], n_steps: int) -> list[tuple[int, int]]:
+    """Cells from ``start`` down the distance field (8-neighbour steepest descent), at most ``n_steps``."""
+    values = fld.values
+    r0, _, c0, _ = fld.box
+    h, w = values.shape
+    r, c = start[0] - r0, start[1] - c0
+    if not (0 <= r < h and 0 <= c < w):
+        return [start]
+    cur = values[r, c]
+    path = [start]
+    for _ in range(n_steps):
+        if cur == 0.0:
+            break
+        a0, a1, b0, b1 = max(r - 1, 0), min(r + 2, h), max(c - 1, 0), min(c + 2, w)
+        win = values[a0:a1, b0:b1]
+        k = int(np.argmin(win))
+        v = win.flat[k]
+        if not v < cur:
+            break
+        dr, dc = divmod(k, b1 - b0)
+        r, c, cur = a0 + dr, b0 + dc, v
+        path.append((r + r0, c + c0))
+    return path
+
+
+def _local_goal(
+    path: list[tuple[int, int]],
+    lookahead_cells: float,
+    pose: Pose,
+    geo: MapGeometry,
+    clear: Any,
+) -> tuple[int, int]:
+    """The farthest path cell within ``lookahead_cells`` along the path that the robot can drive to in a
+    straight line (``clear`` on the obstacle map), so that the robot does not cut corners."""
+    if len(path) <= 1:
+        return path[0]
+    p = np.asarray(path, dtype=np.float64)
+    length = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])
+    n = min(int(np.searchsorted(length, lookahead_cells)), len(path) - 1)
+    cand = p[1 : n + 1]
+    x, y = geo.cell_to_world(cand[:, 0], cand[:, 1])
+    ts = np.linspace(0.0, 1.0, max(2, int(math.ceil(lookahead_cells)) + 2))
+    seg = np.stack(
+        [pose.x + ts[None, :] * (x[:, None] - pose.x), pose.y + ts[None, :] * (y[:, None] - pose.y)], -1
+    )
+    ok = np.flatnonzero(clear(seg))
+    i = int(ok[-1]) + 1 if len(ok) else 1
+    return path[i]
+
+
+def _goal_sources(cell: tuple[int, int], trav: NDArray[np.bool_], radius: int) -> NDArray[np.int64]:
+    """The goal cell if traversible, else the traversible cells within ``radius`` of it (or the cell)."""
+    r, c = cell
+    if trav[r, c]:
+        return np.array([cell], dtype=np.int64)
+    rows, cols = trav.shape
+    a0, a1, b0, b1 = (
+        max(0, r - radius),
+        min(rows, r + radius + 1),
+        max(0, c - radius),
+        min(cols, c + radius + 1),
+    )
+    k = disk(radius)[a0 - (r - radius) : a1 - (r - radius), b0 - (c - radius) : b1 - (c - radius)]
+    rr, cc = np.nonzero(trav[a0:a1, b0:b1] & k.astype(bool))
+    if len(rr) == 0:
+        return np.array([cell], dtype=np.int64)
+    return np.stack([rr + a0, cc + b0], axis=1).astype(np.int64)
+
+
+def _nearest_reachable(
+    trav: NDArray[np.bool_], cell: tuple[int, int], goal: tuple[int, int], res: float, box: Box
+) -> tuple[int, int]:
+    """The cell reachable from ``cell`` closest (straight line) to ``goal``; ties: nearest to ``cell``."""
+    fld = compute_field(trav, cell, res, box)
+    r0, _, c0, _ = box
+    rr, cc = np.nonzero(np.isfinite(fld.values))
+    if len(rr) == 0:
+        return cell
+    d = np.hypot(rr + r0 - goal[0], cc + c0 - goal[1])
+    best = d <= d.min() + 1e-9
+    i = np.flatnonzero(best)[int(np.argmin(fld.values[rr[best], cc[best]]))]
+    return int(rr[i] + r0), int(cc[i] + c0)
+
+
+def _centre(geo: MapGeometry, cell: tuple[int, int]) -> tuple[float, float]:
+    x, y = geo.cell_to_world(cell[0], cell[1])
+    return float(x), float(y)
+
+
+def _clear_window(snap: MapSnapshot, pose: Pose, reach: float, radius: float) -> Any:
+    """A test ``clear(points (..., 2)) -> bool mask``: no obstacle within ``radius`` of the points."""
+    geo = snap.geometry
+    r, c = geo.pose_cell(pose)
+    n = int(math.ceil(reach / geo.resolution)) + radius_cells(radius, geo.resolution) + 1
+    a0, a1 = max(0, r - n), min(geo.rows, r + n + 1)
+    b0, b1 = max(0, c - n), min(geo.cols, c + n + 1)
+    blocked = inflate(np.ascontiguousarray(snap.obstacle[a0:a1, b0:b1]), radius_cells(radius, geo.resolution))
+
+    def clear(points: NDArray[np.float64]) -> NDArray[np.bool_]:
+        pr, pc = geo.world_to_cell(points[..., 0], points[..., 1])
+        inside = (pr >= a0) & (pr < a1) & (pc >= b0) & (pc < b1)
+        out = np.zeros(pr.shape, dtype=bool)
+        out[inside] = ~blocked[pr[inside] - a0, pc[inside] - b0]
+        return np.asarray(out.all(axis=-1) if out.ndim > 1 else out, dtype=bool)
+
+    return clear
+
+
+def _free_run(snap: MapSnapshot, pose: Pose, heading: float, reach: float, radius: float) -> float:
+    """How far (m, up to ``reach``) a robot can drive from ``pose`` along ``heading`` on the obstacle map."""
+    geo = snap.geometry
+    ts = np.arange(geo.resolution, reach + 1e-9, geo.resolution)
+    xs = pose.x + ts * math.cos(heading)
+    ys = pose.y + ts * math.sin(heading)
+    clear = _clear_window(snap, pose, reach, radius)(np.stack([xs, ys], axis=-1)[:, None, :])
+    bad = np.flatnonzero(~clear)
+    return float(reach if len(bad) == 0 else ts[bad[0]] - geo.resolution)
