@@ -138,6 +138,12 @@ def test_small_enclosed_holes_are_not_frontiers() -> None:
     assert len(ring) == 1 and ring[0].size == 28
     big = extract_frontiers(snap, CFG, max_hole_cells=40)  # the hole has 49 cells
     assert len(big) == 1
+    # an enclosed unknown room of 25 x 25 cells (1.56 m^2) stays a frontier by default
+    explored[45:52, 45:52] = True
+    explored[30:55, 30:55] = False
+    snap = snapshot(explored, explored & ~obstacle, obstacle)
+    (room,) = extract_frontiers(snap, CFG)
+    assert room.size == 100  # the ring of free cells 4-touching it (corners excluded)
 
 
 def test_empty_map_has_no_frontiers() -> None:

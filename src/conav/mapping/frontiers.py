@@ -2,9 +2,9 @@
 
 Frontier cells are free cells (floor seen, not obstacle) with a 4-neighbour that is unknown (never
 explored), minus the obstacles dilated by ``obstacle_dilation`` cells. Unknown regions fully enclosed by
-explored cells and no larger than ``max_hole_cells`` (the blind disk under a robot's start, sampling
-gaps of far floor) are not frontiers: like the paper's "largest contour" rule, but without hiding
-large enclosed unknown areas. Clusters are 8-connected; the ``min_size`` smallest are noise. The
+explored cells and no larger than ``max_hole_cells`` (the blind disk around a robot, sampling gaps of
+far floor) are not frontiers: like the paper's "largest contour" rule, but without hiding large
+enclosed unknown areas such as an unvisited room whose walls were seen from outside. Clusters are 8-connected; the ``min_size`` smallest are noise. The
 largest frontiers are kept (the reference implementation keeps the smallest: a bug).
 
 All work happens inside the known bounding box plus a margin, so the cost follows the explored area,
@@ -20,8 +20,10 @@ from numpy.typing import NDArray
 from conav.core.config import FrontierConfig
 from conav.core.interfaces import Frontier, MapSnapshot
 
-#: enclosed unknown regions up to this many cells (6.25 m^2 at 5 cm) do not make frontiers
-DEFAULT_MAX_HOLE_CELLS = 2500
+#: enclosed unknown regions up to this many cells (1 m^2 at 5 cm) do not make frontiers: the blind disk
+#: around a robot that turned in place with the camera tilted down (radius ~0.5 m), gaps between
+#: sampled rows of far floor; an unvisited room enclosed by seen walls is larger and stays a frontier
+DEFAULT_MAX_HOLE_CELLS = 400
 _CROSS = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
 
 
