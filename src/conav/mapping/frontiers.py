@@ -4,8 +4,9 @@ Frontier cells are free cells (floor seen, not obstacle) with a 4-neighbour that
 explored), minus the obstacles dilated by ``obstacle_dilation`` cells. Unknown regions fully enclosed by
 explored cells and no larger than ``max_hole_cells`` (the blind disk around a robot, sampling gaps of
 far floor) are not frontiers: like the paper's "largest contour" rule, but without hiding large
-enclosed unknown areas such as an unvisited room whose walls were seen from outside. Clusters are 8-connected; the ``min_size`` smallest are noise. The
-largest frontiers are kept (the reference implementation keeps the smallest: a bug).
+enclosed unknown areas such as an unvisited room whose walls were seen from outside. Clusters are
+8-connected; clusters with fewer than ``min_size`` cells are noise. The largest frontiers are kept
+(the reference implementation keeps the smallest: a bug).
 
 All work happens inside the known bounding box plus a margin, so the cost follows the explored area,
 not the map size.
