@@ -74,26 +74,45 @@ MAX_EDGE = 2.0
 def split_large_faces(
     scene: Scene, max_edge: float
 ) -> tuple[NDArray[np.float32], NDArray[np.int32], NDArray[np.int64]]:
-    """Vertices and faces with long edges subdivided, and the original face of every new face."""
+    """Vertices and faces with long edges split (each pass halves every edge of the long faces), and
+    the original face of every output face."""
     v = scene.vertices.astype(np.float64)
     f = scene.faces.astype(np.int64)
-    e = np.linalg.norm(v[f[:, [1, 2, 0]]] - v[f], axis=2).max(axis=1)
-    big = e > max_edge
-    if not big.any():
-        return (
-            np.ascontiguousarray(v, dtype=np.float32),
-            np.ascontiguousarray(f, dtype=np.int32),
-            np.arange(len(f), dtype=np.int64),
-        )
-    import trimesh
-
-    sv, sf, sidx = trimesh.remesh.subdivide_to_size(v, f[big], max_edge, max_iter=30, return_index=True)
-    small = np.flatnonzero(~big)
-    big_ids = np.flatnonzero(big)
-    verts = np.concatenate([v, sv])
-    faces = np.concatenate([f[small], sf + len(v)])
-    origin = np.concatenate([small, big_ids[sidx]])
-    return verts.astype(np.float32), faces.astype(np.int32), origin.astype(np.int64)
+    origin = np.arange(len(f), dtype=np.int64)
+    verts = [v]
+    n_verts = len(v)
+    for _ in range(16):
+        allv = np.concatenate(verts) if len(verts) > 1 else verts[0]
+        tri = allv[f]
+        edge = np.linalg.norm(tri[:, [1, 2, 0]] - tri, axis=2).max(axis=1)
+        big = edge > max_edge
+        if not big.any():
+            break
+        fb = f[big]
+        tb = tri[big]
+        mids = np.stack([(tb[:, 0] + tb[:, 1]), (tb[:, 1] + tb[:, 2]), (tb[:, 2] + tb[:, 0])], axis=1) / 2
+        m = n_verts + np.arange(3 * len(fb)).reshape(-1, 3)
+        verts.append(mids.reshape(-1, 3))
+        n_verts += 3 * len(fb)
+        a, b, c = fb[:, 0], fb[:, 1], fb[:, 2]
+        ab, bc, ca = m[:, 0], m[:, 1], m[:, 2]
+        children = np.stack(
+            [
+                np.stack([a, ab, ca], 1),
+                np.stack([ab, b, bc], 1),
+                np.stack([ca, bc, c], 1),
+                np.stack([ab, bc, ca], 1),
+            ],
+            axis=1,
+        ).reshape(-1, 3)
+        f = np.concatenate([f[~big], children])
+        origin = np.concatenate([origin[~big], np.repeat(origin[big], 4)])
+    allv = np.concatenate(verts) if len(verts) > 1 else verts[0]
+    return (
+        np.ascontiguousarray(allv, dtype=np.float32),
+        np.ascontiguousarray(f, dtype=np.int32),
+        origin,
+    )
 
 
 def face_shading(scene: Scene) -> NDArray[np.float32]:
@@ -186,15 +205,20 @@ class EmbreeRenderer(Renderer):
                 a, b = rows[0] * w, rows[1] * w
                 np.matmul(rays[a:b], rot, out=dirs[a:b])
                 t, prim = self._run(origins[a:b], dirs[a:b])
-                hit = prim >= 0
-                valid = hit & (t >= min_depth) & (t <= max_depth)
-                depth[a:b] = np.where(valid, t, np.float32(0.0))
+                # a miss has t = 1e37: beyond any max_depth, and (below) black
+                d = depth[a:b]
+                np.copyto(d, t)
+                np.putmask(d, (t < min_depth) | (t > max_depth), np.float32(0.0))
                 np.take(self._instance_lut, prim, out=instance[a:b])
                 np.take(self._color_lut, prim, out=rgb32[a:b])
-                # brightness falloff with distance, fixed point (/256)
-                scale = (256.0 / (1.0 + FALLOFF * np.where(hit, t, np.float32(0.0)))).astype(np.uint16)
+                # brightness falloff with distance, in fixed point (/256)
+                f = t * np.float32(FALLOFF)
+                f += np.float32(1.0)
+                np.divide(np.float32(256.0), f, out=f)
                 px = rgb[a:b]
-                px[:] = (px * scale[:, None]) >> 8
+                shaded = px * f.astype(np.uint16)[:, None]
+                shaded >>= 8
+                px[:] = shaded
 
             bands = self._bands(h)
             if self._pool is None or len(bands) == 1:
