@@ -3,7 +3,8 @@
 Key: sha256 of the model, the full messages (image data URLs, hence the image bytes, included), the
 temperature and max_tokens. One JSON file per key (``<dir>/<key[:2]>/<key>.json``), written atomically.
 Failed requests are cached too (``ok: false``): a replay then falls back exactly where the original run
-did. Entries hold the reply text and token counts only, never the API key or the images.
+did. Entries hold the reply text and token counts only, never the images; the API key is redacted should a
+server echo it.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from conav.core.errors import InputError
+from conav.planning.vlm.log import redact
 
 CACHE_MODES = ("off", "read", "write", "readwrite")
 
@@ -29,12 +31,13 @@ def request_key(model: str, messages: list[dict[str, Any]], temperature: float, 
 class ReplyCache:
     """Replies by request key. ``read``: use entries, write none; ``write``: always ask, store replies."""
 
-    def __init__(self, cache_dir: str | None, mode: str) -> None:
+    def __init__(self, cache_dir: str | None, mode: str, secrets: tuple[str, ...] = ()) -> None:
         if mode not in CACHE_MODES:
             raise InputError(f"vlm.cache_mode: unknown mode {mode!r} (choose from {', '.join(CACHE_MODES)})")
         if mode != "off" and not cache_dir:
             raise InputError(f"vlm.cache_dir: cache mode {mode!r} needs a cache directory (--vlm-cache DIR)")
         self.mode = mode
+        self.secrets = tuple(s for s in secrets if s and len(s) >= 4)
         self.dir = Path(cache_dir) if cache_dir else None
         if self.dir is not None and mode in ("write", "readwrite"):
             try:
@@ -74,7 +77,7 @@ class ReplyCache:
             return
         path = self.path(key)
         path.parent.mkdir(parents=True, exist_ok=True)
-        record = {"key": key, **entry}
+        record = {"key": key, **redact(entry, self.secrets)}
         fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".json", dir=path.parent)
         try:
             with os.fdopen(fd, "w", encoding="utf-8") as fh:

@@ -18,17 +18,18 @@ _REDACTED = "<redacted>"
 _MAX_TEXT = 4000
 
 
-def _scrub(value: Any, secrets: tuple[str, ...]) -> Any:
+def redact(value: Any, secrets: tuple[str, ...], max_text: int | None = None) -> Any:
+    """``value`` with every secret replaced, image data URLs summarised and texts cut to ``max_text``."""
     if isinstance(value, str):
         for secret in secrets:
             value = value.replace(secret, _REDACTED)
         if value.startswith("data:image"):
             return f"<image {len(value)} chars>"
-        return value if len(value) <= _MAX_TEXT else value[:_MAX_TEXT] + "..."
+        return value if max_text is None or len(value) <= max_text else value[:max_text] + "..."
     if isinstance(value, dict):
-        return {str(k): _scrub(v, secrets) for k, v in value.items()}
+        return {str(k): redact(v, secrets, max_text) for k, v in value.items()}
     if isinstance(value, list | tuple):
-        return [_scrub(v, secrets) for v in value]
+        return [redact(v, secrets, max_text) for v in value]
     return value
 
 
@@ -49,6 +50,6 @@ class CallLog:
         if self.path is None:
             return
         line = {"time": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), **record}
-        text = json.dumps(_scrub(line, self.secrets), sort_keys=False, default=str)
+        text = json.dumps(redact(line, self.secrets, _MAX_TEXT), sort_keys=False, default=str)
         with self._lock, self.path.open("a", encoding="utf-8") as fh:
             fh.write(text + "\n")

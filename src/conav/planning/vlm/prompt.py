@@ -14,6 +14,7 @@ from importlib import resources
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from conav.core.interfaces import Frontier, PlanningContext, RobotState
 from conav.planning.vlm.visual_prompt import VisualPrompt
@@ -61,21 +62,19 @@ def compass(yaw: float) -> str:
     return _COMPASS[idx]
 
 
-def robot_distances(ctx: PlanningContext, frontiers: Sequence[Frontier]) -> np.ndarray:
-    """(robots, frontiers) path lengths in metres on ``ctx.traversible``; ``inf`` where no path is known."""
-    from conav.planning.geodesic import compute_field, crop_box
+def robot_distances(
+    ctx: PlanningContext, frontiers: Sequence[Frontier], inflation_radius: float = 0.2
+) -> NDArray[np.float64]:
+    """(robots, frontiers) path lengths in metres on ``ctx.traversible`` (as the classical planners measure
+    them); ``inf`` where no path is known."""
+    from conav.planning.classical import frontier_costs, robot_fields
+    from conav.planning.geodesic import FieldCache, radius_cells
 
-    g = ctx.map.geometry
-    out = np.full((len(ctx.robots), len(frontiers)), np.inf)
     if not frontiers:
-        return out
-    targets = np.array([f.target_cell for f in frontiers], dtype=np.int64)
-    for i, robot in enumerate(ctx.robots):
-        cell = g.pose_cell(robot.pose)
-        box = crop_box(g.shape, ctx.map.known_bbox, include=[cell, *map(tuple, targets)])
-        field = compute_field(ctx.traversible, cell, g.resolution, box)
-        out[i] = field.at(targets[:, 0], targets[:, 1])
-    return out
+        return np.full((len(ctx.robots), 0), np.inf)
+    open_radius = radius_cells(inflation_radius, ctx.map.geometry.resolution)
+    fields = robot_fields(ctx, FieldCache(len(ctx.robots)), open_radius, [f.target_cell for f in frontiers])
+    return frontier_costs(fields, frontiers, open_radius + 1)
 
 
 def _robot_line(robot: RobotState) -> str:
@@ -96,7 +95,9 @@ def _robot_line(robot: RobotState) -> str:
     return line
 
 
-def _frontier_line(f: Frontier, dists: np.ndarray, resolution: float, robots: Sequence[RobotState]) -> str:
+def _frontier_line(
+    f: Frontier, dists: NDArray[np.float64], resolution: float, robots: Sequence[RobotState]
+) -> str:
     x, y = f.target_xy
     parts = []
     for robot, d in zip(robots, dists, strict=True):
@@ -116,7 +117,9 @@ def output_example(num_robots: int) -> str:
     return "{" + keys + ', "reason": "<one or two short sentences>"}'
 
 
-def prompt_values(ctx: PlanningContext, visual: VisualPrompt, distances: np.ndarray) -> dict[str, str]:
+def prompt_values(
+    ctx: PlanningContext, visual: VisualPrompt, distances: NDArray[np.float64]
+) -> dict[str, str]:
     sections = load_sections()
     n = len(ctx.robots)
     frontiers = list(visual.frontiers)
@@ -151,7 +154,9 @@ def prompt_values(ctx: PlanningContext, visual: VisualPrompt, distances: np.ndar
     }
 
 
-def build_messages(ctx: PlanningContext, visual: VisualPrompt, distances: np.ndarray) -> list[Message]:
+def build_messages(
+    ctx: PlanningContext, visual: VisualPrompt, distances: NDArray[np.float64]
+) -> list[Message]:
     """System + user messages (text, then every image preceded by its label) for one team decision."""
     sections = load_sections()
     values = prompt_values(ctx, visual, distances)

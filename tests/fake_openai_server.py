@@ -1,0 +1,197 @@
+"""A real local HTTP server speaking the OpenAI chat-completions protocol, with scripted replies and faults.
+
+Usage::
+
+    with FakeOpenAI() as server:
+        server.script(reply('{"robot_0": "frontier_1"}'), fault(429), reply(...))
+        ... base_url=server.base_url ...
+        server.requests  # the decoded JSON bodies received, in order
+
+Each request to POST /v1/chat/completions takes the next scripted item; when the script is empty the
+``default`` item answers (a 500 unless set). Items: ``reply(content)``, ``fault(status, message)``,
+``delay(seconds, then)`` (answers ``then`` after sleeping: with a client timeout shorter than the delay it
+is a timeout). ``rejects_json_mode = True`` makes the server answer every request that asks for JSON mode
+with a 400 about ``response_format`` (as servers without it do), without taking a scripted item.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+from collections import deque
+from dataclasses import dataclass, field
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from typing import Any
+
+
+@dataclass
+class Item:
+    kind: str
+    content: str = ""
+    status: int = 200
+    message: str = ""
+    seconds: float = 0.0
+    then: Item | None = None
+    usage: dict[str, int] = field(default_factory=lambda: {"prompt_tokens": 1000, "completion_tokens": 50})
+
+
+def reply(content: str, prompt_tokens: int = 1000, completion_tokens: int = 50) -> Item:
+    return Item(
+        "reply",
+        content=content,
+        usage={"prompt_tokens": prompt_tokens, "completion_tokens": completion_tokens},
+    )
+
+
+def fault(status: int, message: str = "scripted fault") -> Item:
+    return Item("fault", status=status, message=message)
+
+
+def delay(seconds: float, then: Item) -> Item:
+    return Item("delay", seconds=seconds, then=then)
+
+
+class FakeOpenAI:
+    """Threaded server on 127.0.0.1 with a random free port; stops cleanly (also mid-delay)."""
+
+    def __init__(self, model: str = "fake-vlm") -> None:
+        self.model = model
+        self._queue: deque[Item] = deque()
+        self.default: Item = fault(500, "script exhausted")
+        self.rejects_json_mode = False
+        self.requests: list[dict[str, Any]] = []
+        self.headers: list[dict[str, str]] = []
+        self._lock = threading.Lock()
+        self._stopping = threading.Event()
+        self._server: ThreadingHTTPServer | None = None
+        self._thread: threading.Thread | None = None
+        self._counter = 0
+
+    # -- script
+    def script(self, *items: Item) -> None:
+        with self._lock:
+            self._queue.extend(items)
+
+    def clear(self) -> None:
+        with self._lock:
+            self._queue.clear()
+            self.requests.clear()
+            self.headers.clear()
+            self.rejects_json_mode = False
+
+    @property
+    def remaining(self) -> int:
+        with self._lock:
+            return len(self._queue)
+
+    # -- lifecycle
+    @property
+    def base_url(self) -> str:
+        assert self._server is not None
+        host, port = self._server.server_address[:2]
+        return f"http://{host}:{port}/v1"
+
+    def start(self) -> FakeOpenAI:
+        owner = self
+
+        class Handler(BaseHTTPRequestHandler):
+            protocol_version = "HTTP/1.1"
+
+            def log_message(self, format: str, *args: Any) -> None:  # noqa: A002 - quiet server
+                return
+
+            def do_POST(self) -> None:  # noqa: N802 - http.server API
+                length = int(self.headers.get("Content-Length", "0"))
+                raw = self.rfile.read(length)
+                if self.path.rstrip("/") != "/v1/chat/completions":
+                    self._send(404, {"error": {"message": f"no route {self.path}", "type": "not_found"}})
+                    return
+                try:
+                    body = json.loads(raw)
+                except json.JSONDecodeError:
+                    self._send(400, {"error": {"message": "invalid JSON body", "type": "invalid_request"}})
+                    return
+                with owner._lock:
+                    owner.requests.append(body)
+                    owner.headers.append({k.lower(): v for k, v in self.headers.items()})
+                    if owner.rejects_json_mode and "response_format" in body:
+                        item = Item("reject_json")
+                    else:
+                        item = owner._queue.popleft() if owner._queue else owner.default
+                    owner._counter += 1
+                    n = owner._counter
+                self._answer(item, body, n)
+
+            def _answer(self, item: Item, body: dict[str, Any], n: int) -> None:
+                while True:
+                    if item.kind == "delay":
+                        if owner._stopping.wait(item.seconds):
+                            return
+                        assert item.then is not None
+                        item = item.then
+                        continue
+                    break
+                if item.kind == "reject_json":
+                    error = {
+                        "message": "Unrecognized request argument supplied: response_format",
+                        "type": "invalid_request_error",
+                        "param": "response_format",
+                    }
+                    self._send(400, {"error": error})
+                    return
+                if item.kind == "fault":
+                    self._send(item.status, {"error": {"message": item.message, "type": "server_error"}})
+                    return
+                usage = dict(item.usage)
+                usage["total_tokens"] = usage.get("prompt_tokens", 0) + usage.get("completion_tokens", 0)
+                self._send(
+                    200,
+                    {
+                        "id": f"chatcmpl-fake-{n}",
+                        "object": "chat.completion",
+                        "created": 1700000000 + n,
+                        "model": body.get("model", owner.model),
+                        "choices": [
+                            {
+                                "index": 0,
+                                "message": {"role": "assistant", "content": item.content},
+                                "finish_reason": "stop",
+                            }
+                        ],
+                        "usage": usage,
+                    },
+                )
+
+            def _send(self, status: int, payload: dict[str, Any]) -> None:
+                data = json.dumps(payload).encode()
+                try:
+                    self.send_response(status)
+                    self.send_header("Content-Type", "application/json")
+                    self.send_header("Content-Length", str(len(data)))
+                    self.end_headers()
+                    self.wfile.write(data)
+                except (BrokenPipeError, ConnectionResetError):
+                    pass  # the client gave up (timeout)
+
+        self._server = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
+        self._server.daemon_threads = True
+        self._thread = threading.Thread(target=self._server.serve_forever, kwargs={"poll_interval": 0.05})
+        self._thread.daemon = True
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stopping.set()
+        if self._server is not None:
+            self._server.shutdown()
+            self._server.server_close()
+        if self._thread is not None:
+            self._thread.join(5.0)
+        self._server = None
+        self._thread = None
+
+    def __enter__(self) -> FakeOpenAI:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
