@@ -1,0 +1,126 @@
+"""Where to stop next to a found target object, and which robot goes there.
+
+A stopping cell must be reachable, within ``max_distance`` of the object's cells, and see the object:
+the straight segment from the cell to the object's centre crosses no obstacle cell other than the
+object's own (grown by a small tolerance, since an object's obstacle footprint is usually a little
+larger than its detected cells). Among those, the planner prefers cells 0.5-0.8 m from the object (close
+enough for the success radius of view points, far enough not to bump into it), in explored space, that
+a robot reaches soonest; that robot is the one sent.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from conav.core.geometry import MapGeometry
+from conav.core.interfaces import Goal, MapSnapshot, RobotState, TargetObject
+from conav.planning.geodesic import compute_field, crop_box, inflate, open_around, radius_cells
+
+#: preferred band of distances (m) from the object's nearest cell
+PREFERRED_DISTANCE = (0.5, 0.8)
+#: cost (m of travel) per metre outside the preferred band
+BAND_WEIGHT = 2.0
+#: cost (m of travel) of a stopping cell in unexplored space (it may hide furniture)
+UNKNOWN_PENALTY = 0.5
+#: obstacle cells within this many cells of the object's cells count as the object for line of sight
+OBJECT_TOLERANCE_CELLS = 2
+#: robots may stand in an inflated obstacle margin (after a collision): cells this close are opened
+OPEN_RADIUS_M = 0.2
+
+
+def line_of_sight(
+    obstacle: NDArray[np.bool_],
+    allowed: NDArray[np.bool_],
+    starts: NDArray[np.int64],
+    end: tuple[int, int],
+) -> NDArray[np.bool_]:
+    """For (N, 2) start cells: does the segment to ``end`` avoid obstacle cells outside ``allowed``?
+
+    The segment between cell centres is sampled every half cell (all starts at once).
+    """
+    if len(starts) == 0:
+        return np.zeros(0, dtype=bool)
+    s = starts.astype(np.float64) + 0.5
+    e = np.asarray(end, dtype=np.float64) + 0.5
+    n = int(np.ceil(np.hypot(*(s - e).T).max() * 2)) + 2
+    t = np.linspace(0.0, 1.0, n)
+    pts = s[:, None, :] + t[None, :, None] * (e - s)[:, None, :]
+    rr = np.clip(np.floor(pts[..., 0]).astype(np.int64), 0, obstacle.shape[0] - 1)
+    cc = np.clip(np.floor(pts[..., 1]).astype(np.int64), 0, obstacle.shape[1] - 1)
+    blocked = obstacle[rr, cc] & ~allowed[rr, cc]
+    return np.asarray(~blocked.any(axis=1), dtype=bool)
+
+
+def choose_stop_goal(
+    snapshot: MapSnapshot,
+    target: TargetObject,
+    robots: Sequence[RobotState],
+    traversible: NDArray[np.bool_],
+    max_distance: float = 1.0,
+) -> tuple[int, Goal] | None:
+    """(robot id, stopping goal of kind "target") for the robot that reaches a good stopping cell first.
+
+    None when no reachable cell with a view of the object is known yet (the team then keeps exploring
+    or moves closer).
+    """
+    geo = snapshot.geometry
+    res = geo.resolution
+    cells = np.asarray(target.cells, dtype=np.int64).reshape(-1, 2)
+    inside = geo.inside(cells[:, 0], cells[:, 1])
+    cells = cells[inside]
+    if len(cells) == 0 or not robots:
+        return None
+    k = radius_cells(max_distance, res) + OBJECT_TOLERANCE_CELLS + 1
+    r0, r1 = max(0, int(cells[:, 0].min()) - k), min(geo.rows, int(cells[:, 0].max()) + k + 1)
+    c0, c1 = max(0, int(cells[:, 1].min()) - k), min(geo.cols, int(cells[:, 1].max()) + k + 1)
+    obj = np.zeros((r1 - r0, c1 - c0), dtype=bool)
+    obj[cells[:, 0] - r0, cells[:, 1] - c0] = True
+    # metres from each cell centre to the nearest object cell centre
+    near = cv2.distanceTransform((~obj).view(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE) * res
+    obstacle = snapshot.obstacle[r0:r1, c0:c1]
+    cand = (near <= max_distance + 1e-9) & ~obj & traversible[r0:r1, c0:c1] & ~obstacle
+    cr, cc = np.nonzero(cand)
+    if len(cr) == 0:
+        return None
+    centre = _centre_cell(target, cells, geo)
+    allowed = inflate(obj, OBJECT_TOLERANCE_CELLS)
+    starts = np.stack([cr, cc], axis=1)
+    sees = line_of_sight(obstacle, allowed, starts, (centre[0] - r0, centre[1] - c0))
+    cr, cc = cr[sees] + r0, cc[sees] + c0
+    if len(cr) == 0:
+        return None
+    d = near[cr - r0, cc - c0]
+    lo, hi = PREFERRED_DISTANCE
+    extra = BAND_WEIGHT * (np.maximum(0.0, lo - d) + np.maximum(0.0, d - hi))
+    extra += UNKNOWN_PENALTY * ~snapshot.explored[cr, cc]
+
+    best: tuple[float, int, int] | None = None
+    open_r = radius_cells(OPEN_RADIUS_M, res)
+    for robot in robots:
+        cell = geo.pose_cell(robot.pose)
+        trav = open_around(traversible, snapshot.obstacle, cell, open_r)
+        box = crop_box(geo.shape, snapshot.known_bbox, include=[cell, (r0, c0), (r1 - 1, c1 - 1)])
+        field = compute_field(trav, cell, res, box)
+        cost = field.at(cr, cc) + extra
+        i = int(np.argmin(cost))
+        if math.isfinite(cost[i]) and (best is None or cost[i] < best[0]):
+            best = (float(cost[i]), robot.robot_id, i)
+    if best is None:
+        return None
+    _, rid, i = best
+    x, y = geo.cell_to_world(cr[i], cc[i])
+    return rid, Goal((float(x), float(y)), kind="target")
+
+
+def _centre_cell(target: TargetObject, cells: NDArray[np.int64], geo: MapGeometry) -> tuple[int, int]:
+    """The cell of the object's centre, or its cell nearest the centre when that lies outside the grid."""
+    r, c = geo.world_to_cell(target.centre_xy[0], target.centre_xy[1])
+    if geo.inside(r, c):
+        return int(r), int(c)
+    i = int(np.argmin((cells[:, 0] - r) ** 2 + (cells[:, 1] - c) ** 2))
+    return int(cells[i, 0]), int(cells[i, 1])

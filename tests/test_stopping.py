@@ -1,0 +1,157 @@
+"""Stopping cell next to a found target: distance, line of sight, reachability, nearest robot."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from conav.core.geometry import MapGeometry
+from conav.core.interfaces import MapSnapshot, RobotState, TargetObject
+from conav.core.types import Pose
+from conav.planning.geodesic import traversible_grid
+from conav.planning.stopping import choose_stop_goal, line_of_sight
+
+RES = 0.05
+
+
+def make_snapshot(obstacle: np.ndarray, explored: np.ndarray | None = None) -> MapSnapshot:
+    rows, cols = obstacle.shape
+    explored = np.ones_like(obstacle) if explored is None else explored
+    return MapSnapshot(
+        geometry=MapGeometry(0.0, 0.0, RES, rows, cols),
+        obstacle=obstacle,
+        explored=explored,
+        floor=explored & ~obstacle,
+        topview=np.zeros((rows, cols, 3), np.uint8),
+        category=np.full((rows, cols), -1, np.int16),
+        categories=("chair",),
+        known_bbox=(0, rows, 0, cols),
+    )
+
+
+def chair(r0: int, r1: int, c0: int, c1: int) -> TargetObject:
+    rr, cc = np.mgrid[r0:r1, c0:c1]
+    cells = np.stack([rr.ravel(), cc.ravel()], axis=1).astype(np.int64)
+    centre = ((c0 + c1) / 2 * RES, (r0 + r1) / 2 * RES)
+    return TargetObject("chair", cells, centre, frames=3, points=50, confirmed=True, found_by=0)
+
+
+def robot_at(rid: int, x: float, y: float) -> RobotState:
+    return RobotState(rid, Pose(x, y, 0.0))
+
+
+def room(n: int = 120) -> np.ndarray:
+    obstacle = np.zeros((n, n), bool)
+    obstacle[0, :] = obstacle[-1, :] = obstacle[:, 0] = obstacle[:, -1] = True
+    return obstacle
+
+
+def cell_of(snap: MapSnapshot, xy: tuple[float, float]) -> tuple[int, int]:
+    r, c = snap.geometry.world_to_cell(xy[0], xy[1])
+    return int(r), int(c)
+
+
+def distance_to_object(target: TargetObject, cell: tuple[int, int]) -> float:
+    return float(np.hypot(*(target.cells - np.asarray(cell)).T).min() * RES)
+
+
+def test_stop_cell_within_max_distance_reachable_and_preferring_the_band() -> None:
+    obstacle = room()
+    target = chair(58, 62, 58, 62)
+    obstacle[58:62, 58:62] = True  # the chair is an obstacle too
+    snap = make_snapshot(obstacle)
+    trav = traversible_grid(snap, 0.2)
+    for max_distance in (1.0, 0.6):
+        out = choose_stop_goal(snap, target, [robot_at(0, 1.0, 1.0)], trav, max_distance)
+        assert out is not None
+        rid, goal = out
+        assert rid == 0 and goal.kind == "target"
+        cell = cell_of(snap, goal.xy)
+        d = distance_to_object(target, cell)
+        assert d <= max_distance + 1e-9
+        assert trav[cell]
+        if max_distance == 1.0:
+            assert 0.45 <= d <= 0.85  # the band is a soft preference traded against travel
+        # and on the robot's side of the object
+        assert goal.xy[0] < 3.0 and goal.xy[1] < 3.0
+
+
+def test_wall_between_kills_candidates_without_line_of_sight() -> None:
+    obstacle = room()
+    target = chair(58, 62, 58, 62)
+    obstacle[58:62, 58:62] = True
+    obstacle[30:90, 54] = True  # a wall 0.2 m west of the chair, long enough to hide it from the west
+    snap = make_snapshot(obstacle)
+    trav = traversible_grid(snap, 0.2)
+    out = choose_stop_goal(snap, target, [robot_at(0, 1.0, 3.0)], trav, 1.0)
+    assert out is not None
+    cell = cell_of(snap, out[1].xy)
+    assert cell[1] > 54  # east of the wall, though the robot comes from the west
+    allowed = np.zeros_like(obstacle)
+    allowed[target.cells[:, 0], target.cells[:, 1]] = True
+    assert line_of_sight(obstacle, allowed, np.array([cell]), (60, 60))[0]
+    # the same cell as seen from behind the wall: blocked
+    assert not line_of_sight(obstacle, allowed, np.array([(60, 45)]), (60, 60))[0]
+
+
+def test_none_when_the_object_is_walled_in() -> None:
+    obstacle = room()
+    target = chair(58, 62, 58, 62)
+    obstacle[58:62, 58:62] = True
+    obstacle[52:69, 52] = obstacle[52:69, 68] = obstacle[52, 52:69] = obstacle[68, 52:69] = True
+    snap = make_snapshot(obstacle)
+    out = choose_stop_goal(snap, target, [robot_at(0, 1.0, 1.0)], traversible_grid(snap, 0.2), 1.0)
+    assert out is None
+
+
+def test_none_when_no_stop_cell_is_reachable() -> None:
+    obstacle = room()
+    target = chair(58, 62, 58, 62)
+    obstacle[58:62, 58:62] = True
+    obstacle[:, 30] = True  # the robot is cut off from the object's side of the room
+    snap = make_snapshot(obstacle)
+    out = choose_stop_goal(snap, target, [robot_at(0, 0.5, 3.0)], traversible_grid(snap, 0.2), 1.0)
+    assert out is None
+
+
+def test_nearest_robot_by_geodesic_distance_is_sent() -> None:
+    obstacle = room()
+    target = chair(58, 62, 58, 62)
+    obstacle[58:62, 58:62] = True
+    obstacle[40, 1:100] = True  # a wall south of the object, open at the east end
+    snap = make_snapshot(obstacle)
+    trav = traversible_grid(snap, 0.2)
+    # robot 0 is 1.2 m away in a straight line but behind the wall; robot 1 is 2.5 m away in the open
+    robots = [robot_at(0, 3.0, 1.8), robot_at(1, 3.0, 5.5)]
+    out = choose_stop_goal(snap, target, robots, trav, 1.0)
+    assert out is not None and out[0] == 1
+    cell = cell_of(snap, out[1].xy)
+    assert cell[0] > 40  # on the object's side of the wall
+    # without the wall, robot 0 is nearer
+    open_snap = make_snapshot(room())
+    out2 = choose_stop_goal(open_snap, target, robots, traversible_grid(open_snap, 0.2), 1.0)
+    assert out2 is not None and out2[0] == 0
+
+
+def test_prefers_explored_cells() -> None:
+    obstacle = room()
+    target = chair(58, 62, 58, 62)
+    obstacle[58:62, 58:62] = True
+    explored = np.zeros_like(obstacle)
+    explored[:, :60] = True  # the west half is known; the east half is not
+    snap = make_snapshot(obstacle, explored)
+    out = choose_stop_goal(snap, target, [robot_at(0, 3.0, 5.0)], traversible_grid(snap, 0.2), 1.0)
+    assert out is not None
+    assert snap.explored[cell_of(snap, out[1].xy)]
+
+
+def test_robot_already_at_a_good_cell_stays() -> None:
+    obstacle = room()
+    target = chair(58, 62, 58, 62)
+    obstacle[58:62, 58:62] = True
+    snap = make_snapshot(obstacle)
+    x, y = (60 + 0.5) * RES, (48 + 0.5) * RES  # 0.5 m south of the chair
+    out = choose_stop_goal(snap, target, [robot_at(0, x, y)], traversible_grid(snap, 0.2), 1.0)
+    assert out is not None
+    assert math.hypot(out[1].xy[0] - x, out[1].xy[1] - y) < 0.08
