@@ -331,6 +331,18 @@ def _valid_file() -> dict[str, Any]:
             lambda d: d["goals_by_category"]["TEEsavR23oF.basis.glb_chair"][0].pop("object_id"),
             "missing field 'object_id'",
         ),
+        (
+            lambda d: d["goals_by_category"]["TEEsavR23oF.basis.glb_chair"][0]["view_points"][0][
+                "agent_state"
+            ].update(position=[1.0, 2.0]),
+            r"view_points\[0\]\.agent_state\.position",
+        ),
+        (
+            lambda d: d["goals_by_category"]["TEEsavR23oF.basis.glb_chair"][0]["view_points"][0].update(
+                iou="x"
+            ),
+            r"view_points\[0\]\.iou",
+        ),
     ],
 )
 def test_malformed_fields_name_file_and_field(tmp_path: Path, mutate: Any, message: str) -> None:

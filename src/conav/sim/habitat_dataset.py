@@ -36,6 +36,8 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from conav.core.errors import InputError
 from conav.core.habitat_frames import (
     habitat_quat_to_yaw,
@@ -119,6 +121,8 @@ def _habitat_position(p: Sequence[float]) -> list[float]:
 
 
 def _goal_to_dict(goal: ObjectGoal) -> dict[str, Any]:
+    pts = np.asarray([vp.position for vp in goal.view_points], dtype=np.float64).reshape(-1, 3)
+    vp_positions = world_to_habitat(pts).tolist()
     return {
         "position": _habitat_position(goal.position),
         "radius": None,
@@ -130,13 +134,10 @@ def _goal_to_dict(goal: ObjectGoal) -> dict[str, Any]:
         "room_name": goal.room_name,
         "view_points": [
             {
-                "agent_state": {
-                    "position": _habitat_position(vp.position),
-                    "rotation": _floats(yaw_to_habitat_quat(vp.yaw)),
-                },
+                "agent_state": {"position": pos, "rotation": _floats(yaw_to_habitat_quat(vp.yaw))},
                 "iou": float(vp.iou),
             }
-            for vp in goal.view_points
+            for vp, pos in zip(goal.view_points, vp_positions, strict=True)
         ],
     }
 
@@ -179,7 +180,10 @@ def _write_json_gz(path: Path, payload: dict[str, Any]) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
-        with os.fdopen(fd, "wb") as raw, gzip.GzipFile(fileobj=raw, mode="wb", mtime=0) as gz:
+        with (
+            os.fdopen(fd, "wb") as raw,
+            gzip.GzipFile(fileobj=raw, mode="wb", compresslevel=6, mtime=0) as gz,
+        ):
             gz.write(json.dumps(payload).encode("utf-8"))
         os.replace(tmp, path)
     except BaseException:
@@ -222,13 +226,14 @@ def write_dataset(out_dir: Path, split: str, episodes: list[Episode]) -> Path:
             )
         goals_by_category: dict[str, list[dict[str, Any]]] = {}
         signatures: dict[str, list[tuple[Any, ...]]] = {}
+        first_goals: dict[str, list[ObjectGoal]] = {}
         for ep in eps:
             key = goals_key(habitat_scene, ep.object_category)
-            sig = _goal_signature(ep.goals)
             if key not in signatures:
-                signatures[key] = sig
+                signatures[key] = _goal_signature(ep.goals)
+                first_goals[key] = ep.goals
                 goals_by_category[key] = [_goal_to_dict(g) for g in ep.goals]
-            elif signatures[key] != sig:
+            elif ep.goals is not first_goals[key] and signatures[key] != _goal_signature(ep.goals):
                 raise InputError(
                     f"episode {ep.episode_id!r}: its {ep.object_category!r} goals differ from those of an "
                     f"earlier episode of scene {ep.scene_id!r}; the Habitat format keeps one goal list per "
@@ -312,17 +317,48 @@ def _category(v: Any, where: str) -> str:
     return str(v)
 
 
+def _parse_view_point(vp: Any, w: str) -> ViewPoint:
+    state = _field(vp, "agent_state", w)
+    pos = _world_position(_field(state, "position", f"{w}.agent_state"), f"{w}.agent_state.position")
+    rot = state.get("rotation")
+    yaw = 0.0 if rot is None else habitat_quat_to_yaw(_vec(rot, 4, f"{w}.agent_state.rotation"))
+    iou = vp.get("iou", 1.0)
+    try:
+        value = 1.0 if iou is None else float(iou)
+    except (TypeError, ValueError):
+        raise InputError(f"{w}.iou: expected a number, found {iou!r}") from None
+    return ViewPoint(position=pos, yaw=yaw, iou=value)
+
+
+def _parse_view_points(raw: Any, where: str) -> list[ViewPoint]:
+    """View points of one goal; scans hold many, so well-formed lists take a vectorised path."""
+    if raw is None:
+        return []
+    if not isinstance(raw, list):
+        raise InputError(f"{where}.view_points: expected a list")
+    try:
+        states = [vp["agent_state"] for vp in raw]
+        pos = np.asarray([st["position"] for st in states], dtype=np.float64).reshape(len(raw), 3)
+        if not np.isfinite(pos).all():
+            raise ValueError("non-finite position")
+        world = habitat_to_world(pos).tolist()
+        out = []
+        for vp, st, p in zip(raw, states, world, strict=True):
+            rot = st.get("rotation")
+            yaw = 0.0 if rot is None else habitat_quat_to_yaw(rot)
+            iou = vp.get("iou", 1.0)
+            out.append(
+                ViewPoint(position=(p[0], p[1], p[2]), yaw=yaw, iou=1.0 if iou is None else float(iou))
+            )
+        return out
+    except (KeyError, TypeError, ValueError, AttributeError):
+        # something is malformed: redo it item by item for a message naming the item and field
+        return [_parse_view_point(vp, f"{where}.view_points[{j}]") for j, vp in enumerate(raw)]
+
+
 def _parse_goal(g: Any, where: str) -> ObjectGoal:
     category = _category(_field(g, "object_category", where), f"{where}.object_category")
-    view_points: list[ViewPoint] = []
-    for j, vp in enumerate(_field(g, "view_points", where) or []):
-        w = f"{where}.view_points[{j}]"
-        state = _field(vp, "agent_state", w)
-        pos = _world_position(_field(state, "position", f"{w}.agent_state"), f"{w}.agent_state.position")
-        rot = state.get("rotation") if isinstance(state, dict) else None
-        yaw = 0.0 if rot is None else habitat_quat_to_yaw(_vec(rot, 4, f"{w}.agent_state.rotation"))
-        iou = vp.get("iou", 1.0)
-        view_points.append(ViewPoint(position=pos, yaw=yaw, iou=1.0 if iou is None else float(iou)))
+    view_points = _parse_view_points(_field(g, "view_points", where), where)
     object_id = _field(g, "object_id", where)
     try:
         oid = int(object_id)
