@@ -92,12 +92,15 @@ class FrameProjector:
             )
         d = depth.reshape(-1)[self.full_index].astype(np.float32, copy=False)
         pixels = np.flatnonzero(d > 0)
-        dv = d[pixels]
         dirs = self._directions(camera_pitch)
-        a = dv * dirs[0, pixels]
-        b = dv * dirs[1, pixels]
+        if len(pixels) == len(d):  # all valid: no gathers
+            dv, d0, d1, d2 = d, dirs[0], dirs[1], dirs[2]
+        else:
+            dv, d0, d1, d2 = d[pixels], dirs[0, pixels], dirs[1, pixels], dirs[2, pixels]
+        a = dv * d0
+        b = dv * d1
         c, s = math.cos(pose.yaw), math.sin(pose.yaw)
         x = (c * a - s * b) + np.float32(pose.x)
         y = (s * a + c * b) + np.float32(pose.y)
-        z = dv * dirs[2, pixels] + np.float32(floor_z + camera_height)
+        z = dv * d2 + np.float32(floor_z + camera_height)
         return ProjectedFrame(x, y, z, pixels, self.sampled_shape)

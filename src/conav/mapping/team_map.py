@@ -114,18 +114,20 @@ class TeamMap:
         pix = frame.pixels[keep]
         lay = self.layout
         vox = cell * lay.layers + layer
-        colours = proj.gather(obs.rgb, pix) if obs.rgb is not None else None
-        upd = self._robots[rid].integrate(vox, colours)
-
+        upd = self._robots[rid].integrate(vox)
         new = upd.new
         ncell, nlayer = cell[new], layer[new]
+        # colours matter only where this frame created voxels (a voxel keeps its first colour)
+        colours = proj.gather(obs.rgb, pix[new]) if obs.rgb is not None else None
+        if colours is not None:
+            self._robots[rid].paint(vox[new], colours)
         self.explored.reshape(-1)[ncell] = True
         self.floor.reshape(-1)[ncell[nlayer < lay.floor_layers]] = True
         lo, hi = lay.obstacle_layers
         reach = upd.hits_before == self.config.obstacle_min_hits - 1
         ob = np.flatnonzero(reach & (layer >= lo) & (layer < hi))
         self.obstacle.reshape(-1)[cell[ob]] = True
-        self._topview(ncell, nlayer, colours[new] if colours is not None else None)
+        self._topview(ncell, nlayer, colours)
         self._grow_bbox(ncell)
         if detections:
             self._detections(obs, detections, target_category, pix, cell, vox)

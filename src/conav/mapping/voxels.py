@@ -117,7 +117,7 @@ class VoxelMap:
         self.voxel_count = 0
         self.frames = 0
 
-    def integrate(self, voxels: NDArray[np.int64], colours: NDArray[np.uint8] | None) -> VoxelUpdate:
+    def integrate(self, voxels: NDArray[np.int64]) -> VoxelUpdate:
         """Count one frame's hits at ``voxels`` (one entry per point, duplicates allowed).
 
         A voxel hit by several points of one frame gains one hit (fancy assignment writes once).
@@ -128,11 +128,13 @@ class VoxelMap:
         vf = voxels[fresh]
         self._owner[vf] = fresh
         new = fresh[self._owner[vf] == fresh]
-        if colours is not None and len(new):
-            self.colour[voxels[new]] = colours[new]
         self.voxel_count += int(len(new))
         self.frames += 1
         return VoxelUpdate(h, new)
+
+    def paint(self, voxels: NDArray[np.int64], colours: NDArray[np.uint8]) -> None:
+        """Set the colour of (new) voxels."""
+        self.colour[voxels] = colours
 
     def label(self, voxels: NDArray[np.int64], category_index: int) -> None:
         """Mark voxels as belonging to an object of ``categories[category_index]``."""
