@@ -26,6 +26,7 @@ class PointRobot:
     pitch: float = 0.0
     reveal: float | None = None
     blocked: bool = False  # refuse every forward step (as if pushing against something unmapped)
+    hidden: np.ndarray | None = None  # obstacles the map never shows (glass, thin legs...)
     robot: RobotConfig = field(default_factory=RobotConfig)
     collided: bool = False
     trail: list[Pose] = field(default_factory=list)
@@ -33,7 +34,8 @@ class PointRobot:
     def __post_init__(self) -> None:
         self.geo = MapGeometry(0.0, 0.0, RES, *self.world.shape)
         self.seen = np.zeros_like(self.world) if self.reveal is not None else np.ones_like(self.world)
-        self.solid = inflate(self.world, radius_cells(self.robot.radius, RES) - 1)
+        solid = self.world if self.hidden is None else self.world | self.hidden
+        self.solid = inflate(solid, radius_cells(self.robot.radius, RES) - 1)
         self._look()
 
     def _look(self) -> None:
@@ -219,3 +221,36 @@ def test_unreachable_goal_heads_to_nearest_reachable_cell() -> None:
     assert decisions[-1].info["substitute"]
     # the nearest reachable cells are just outside the box walls
     assert math.hypot(sim.pose.x - 1.5, sim.pose.y - 4.5) < 1.2
+
+
+def test_collisions_with_unmapped_obstacles_are_remembered_and_avoided() -> None:
+    hidden = np.zeros((120, 120), bool)
+    hidden[20:60, 48:52] = True  # an invisible wall across the straight route (gap to its north)
+    world = wall_with_gap()
+    sim = PointRobot(world, Pose(1.0, 2.0, 0.0), pitch=math.radians(-30), hidden=hidden)
+    policy = FmmLocalPolicy(LocalPolicyConfig(), sim.robot)
+    decisions = drive(sim, Goal((4.0, 1.5), kind="frontier"), 300, policy=policy)
+    assert decisions[-1].reached
+    assert 1 <= policy.counters["collisions"] <= 20  # it feels its way along the unseen wall
+    after_bump = [
+        d for prev, d in zip(decisions, decisions[1:], strict=False) if prev.action == Action.MOVE_FORWARD
+    ]
+    assert any(d.info.get("replanned") for d in after_bump)
+
+
+def test_precomputed_traversible_gives_the_same_actions() -> None:
+    from conav.planning.geodesic import traversible_grid
+
+    runs = []
+    for shared in (False, True):
+        sim = PointRobot(wall_with_gap(), Pose(1.0, 1.0, 0.3), pitch=math.radians(-30))
+        policy = FmmLocalPolicy(LocalPolicyConfig(), sim.robot)
+        actions = []
+        for _ in range(40):
+            snap = sim.snapshot()
+            trav = traversible_grid(snap, 0.2) if shared else None
+            d = policy.act(sim.pose, sim.pitch, Goal((1.0, 5.0)), snap, sim.collided, False, traversible=trav)
+            actions.append(d.action)
+            sim.step(d.action)
+        runs.append(actions)
+    assert runs[0] == runs[1]
