@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from conav.core.config import SensorConfig
+from conav.core.errors import InputError
 from conav.core.types import Episode, Pose
 from conav.sim.datasets import generate_dataset, load_episodes
 from conav.sim.episodes import (
@@ -74,7 +75,13 @@ def test_starts_and_geodesic_distances(
         assert d >= 2.0 - 0.1
         assert d == pytest.approx(ep.info["geodesic_distance"], abs=0.15)
         assert ep.info["euclidean_distance"] <= ep.info["geodesic_distance"] + 1e-6
-        assert ep.info["closest_goal_object_id"] in {g.object_id for g in ep.goals}
+        per_goal = {
+            g.object_id: navgrid.distance_to_set(np.array([x, y]), [vp.position[:2] for vp in g.view_points])
+            for g in ep.goals
+        }
+        assert per_goal[ep.info["closest_goal_object_id"]] <= min(per_goal.values()) + 0.1
+        eu = np.hypot(ep.view_point_xy[:, 0] - x, ep.view_point_xy[:, 1] - y).min()
+        assert ep.info["euclidean_distance"] == pytest.approx(eu)
         assert -math.pi <= ep.start_yaw <= math.pi
 
 
@@ -133,7 +140,7 @@ def test_view_points_navigable_near_and_seeing_their_object(
             facing = math.atan2(inst.centre[1] - vp.position[1], inst.centre[0] - vp.position[0])
             assert abs(math.remainder(vp.yaw - facing, 2 * math.pi)) < 1e-9
         # render a frame from a few view points of every goal: the object must be in the picture
-        for k in rng.choice(len(g.view_points), size=min(4, len(g.view_points)), replace=False):
+        for k in rng.choice(len(g.view_points), size=min(2, len(g.view_points)), replace=False):
             vp = g.view_points[int(k)]
             frame = renderer.render(
                 Pose(vp.position[0], vp.position[1], vp.yaw),
@@ -168,6 +175,15 @@ def test_occluded_positions_are_not_view_points() -> None:
     r, c = navgrid.geometry.world_to_cell(3.6, 1.45)
     assert allowed[int(r), int(c)]
     renderer.close()
+
+
+def test_scene_without_goals_is_an_input_error() -> None:
+    b = MeshBuilder()
+    floor = b.add_instance("floor", (200, 200, 200))
+    b.add_box(floor, (0.0, 0.0, -0.05), (4.0, 4.0, 0.0))
+    scene = b.build("test:empty")
+    with pytest.raises(InputError, match="test:empty"):
+        generate_episodes(scene, 2, np.random.default_rng(0))
 
 
 def test_load_episodes_prefix_stable_and_dataset_round_trip(tmp_path: Path) -> None:

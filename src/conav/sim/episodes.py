@@ -52,11 +52,11 @@ _FOV_MARGIN = 0.95
 
 @dataclass
 class _CategoryGoals:
-    """Goals of one category with a geodesic field from each goal's view points."""
+    """Goals of one category, the geodesic distance to their nearest view point and whose it is."""
 
     goals: list[ObjectGoal]
-    fields: NDArray[np.float64]  # (G, rows, cols), inf where unreachable
-    combined: NDArray[np.float64]  # (rows, cols) min over goals
+    combined: NDArray[np.float64]  # (rows, cols) metres to the nearest view point, inf where unreachable
+    closest: NDArray[np.int32]  # (rows, cols) index into goals of that view point's goal
 
 
 def main_component(navgrid: NavGrid) -> NDArray[np.bool_]:
@@ -166,15 +166,14 @@ def _category_goals(
     goals = goals_for_category(scene, navgrid, renderer, allowed, category)
     if not goals:
         return None
-    fields = np.stack(
-        [
-            np.asarray(
-                navgrid.distance_field(np.asarray([vp.position[:2] for vp in g.view_points])), np.float64
-            )
-            for g in goals
-        ]
-    )
-    return _CategoryGoals(goals, fields, fields.min(axis=0))
+    combined = np.full(navgrid.geometry.shape, np.inf)
+    closest = np.zeros(navgrid.geometry.shape, dtype=np.int32)
+    for k, g in enumerate(goals):
+        field = navgrid.distance_field(np.asarray([vp.position[:2] for vp in g.view_points]))
+        nearer = field < combined
+        combined[nearer] = field[nearer]
+        closest[nearer] = k
+    return _CategoryGoals(goals, combined, closest)
 
 
 def _bin_order(b: int) -> list[int]:
@@ -235,7 +234,7 @@ def generate_episodes(
             r, c = divmod(flat, geo.cols)
             sx, sy = (float(v) for v in geo.cell_to_world(r, c))
             vps = np.asarray([vp.position[:2] for g in cg.goals for vp in g.view_points])
-            closest = int(np.argmin(cg.fields[:, r, c]))
+            closest = int(cg.closest[r, c])
             episodes.append(
                 Episode(
                     episode_id=f"{scene.scene_id}:{i}",
