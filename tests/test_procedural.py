@@ -286,3 +286,35 @@ def test_navgrid_one_component_and_goals_within_reach(seed: int) -> None:
             dx = np.maximum(np.maximum(g.bbox_min[0] - mx, mx - g.bbox_max[0]), 0.0)
             dy = np.maximum(np.maximum(g.bbox_min[1] - my, my - g.bbox_max[1]), 0.0)
             assert float(np.hypot(dx, dy).min()) <= 1.0, f"seed {seed}: {g.category} {g.id} out of reach"
+
+
+def test_mesh_builder_primitives() -> None:
+    import math
+
+    import trimesh
+
+    from conav.sim.mesh_builder import MeshBuilder
+
+    mb = MeshBuilder()
+    a = mb.add_instance("box", (1, 2, 3), "r", None)
+    mb.add_box(a, (0.0, 0.0, 0.0), (2.0, 1.0, 0.5))
+    b = mb.add_instance("cyl", (4, 5, 6))
+    mb.add_cylinder(b, (5.0, 5.0), 0.0, 1.0, 0.5, sides=6, color=(9, 9, 9))
+    c = mb.add_instance("turned", (7, 7, 7))
+    mb.add_box(c, (-1.0, -0.25, 0.0), (1.0, 0.25, 1.0), quarters=1, offset=(10.0, 0.0))
+    mb.add_box(c, (-1.0, -0.25, 0.0), (1.0, 0.25, 1.0), yaw=math.pi / 4, offset=(20.0, 0.0))
+    s = mb.build("t", rooms=[])
+    assert (a, b, c) == (1, 2, 3)
+    counts = np.bincount(s.face_instance)
+    assert counts[1] == 12 and counts[2] == 4 * 6 - 4 and counts[3] == 24
+    box = trimesh.Trimesh(s.vertices, s.faces[s.face_instance == 1])
+    assert box.is_watertight and box.volume == pytest.approx(1.0)  # outward faces: positive volume
+    cyl = trimesh.Trimesh(s.vertices, s.faces[s.face_instance == 2])
+    assert cyl.is_watertight and cyl.volume == pytest.approx(1.5 * math.sqrt(3) * 0.25)
+    assert (s.face_color[s.face_instance == 2] == 9).all() and tuple(s.face_color[0]) == (1, 2, 3)
+    assert s.instances[1].bbox_max == (2.0, 1.0, 0.5) and s.instances[1].room == "r"
+    # the quarter-turned box spans x in [9.75, 10.25], y in [-1, 1]; the 45 degree one reaches
+    # x = 20 + 1.25 / sqrt(2) with its corner (1, -0.25)
+    lo, hi = s.instances[3].bbox_min, s.instances[3].bbox_max
+    assert lo[0] == pytest.approx(9.75) and hi[0] == pytest.approx(20.0 + 1.25 / math.sqrt(2))
+    assert lo[1] == pytest.approx(-1.0) and hi[1] == pytest.approx(1.0)

@@ -244,14 +244,15 @@ def tv_group(stand_w: float) -> list[Item]:
     return [simple_box("tv_stand", stand_w, 0.42, 0.5), tv]
 
 
-def desk_group(w: float, d: float) -> list[Item]:
-    monitor = Item(
+def desk_group(w: float, d: float, monitor: bool = True) -> list[Item]:
+    """A desk with an office chair in front of it (facing the desk) and optionally a monitor on it."""
+    screen = Item(
         "monitor",
         [_box(-0.05, 0.08, 0.75, 0.05, 0.2, 0.85, BLACK), _box(-0.28, 0.1, 0.85, 0.28, 0.15, 1.2)],
         supported=True,
     )
     seat = chair("office_chair", 0.5).moved(2, (0.0, d + 0.1 + 0.5))
-    return [desk(w, d), monitor, seat]
+    return [desk(w, d), screen, seat] if monitor else [desk(w, d), seat]
 
 
 def kitchen_run(modules: list[tuple[str, float]]) -> list[Item]:

@@ -4,12 +4,13 @@ Triangle counts are kept low on purpose (a box is 12 triangles) because a CPU ra
 scene. Every primitive belongs to an instance; the builder accumulates vertices, faces, per-face instance
 ids and per-face colours, and computes each instance's bounding box when the scene is built.
 
-Rotations about z are given in quarter turns (exact integer matrices) so that the same inputs give
-bit-identical vertices on every machine.
+Rotations about z are best given in quarter turns (exact integer matrices), which give bit-identical
+vertices on every machine; arbitrary yaw angles are supported too.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -95,13 +96,20 @@ class MeshBuilder:
         quarters: int = 0,
         pivot: tuple[float, float] = (0.0, 0.0),
         offset: tuple[float, float] = (0.0, 0.0),
+        yaw: float = 0.0,
     ) -> None:
-        """Axis-aligned box [lo, hi]; optionally rotated by quarter turns about ``pivot`` then shifted."""
+        """Box [lo, hi], rotated about ``pivot`` by ``quarters`` quarter turns (exact) and then by ``yaw``
+        radians (counter-clockwise), then shifted by ``offset``."""
         lo_a, hi_a = np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64)
         if np.any(hi_a <= lo_a):
             raise ValueError(f"degenerate box {lo} {hi}")
         v = lo_a + _CORNER_BITS * (hi_a - lo_a)
-        v[:, :2] = self._place(v[:, :2], quarters, pivot, offset)
+        xy = quarter_turn(v[:, :2] - np.asarray(pivot, dtype=np.float64), quarters)
+        if yaw != 0.0:
+            # rounded so that a last-bit difference between libm implementations cannot change the mesh
+            c, s = round(math.cos(yaw), 12), round(math.sin(yaw), 12)
+            xy = xy @ np.array([[c, s], [-s, c]])
+        v[:, :2] = xy + np.asarray(pivot, dtype=np.float64) + np.asarray(offset, dtype=np.float64)
         self._append(v, _BOX_FACES, iid, color)
 
     def add_cylinder(
@@ -147,13 +155,6 @@ class MeshBuilder:
         v = np.array([[x0, y0, z], [x1, y0, z], [x0, y1, z], [x1, y1, z]], dtype=np.float64)
         f = np.array([[0, 1, 3], [0, 3, 2]] if up else [[0, 3, 1], [0, 2, 3]], dtype=np.int64)
         self._append(v, f, iid, color)
-
-    @staticmethod
-    def _place(
-        xy: NDArray[np.float64], quarters: int, pivot: tuple[float, float], offset: tuple[float, float]
-    ) -> NDArray[np.float64]:
-        p = np.asarray(pivot, dtype=np.float64)
-        return quarter_turn(xy - p, quarters) + p + np.asarray(offset, dtype=np.float64)
 
     @property
     def n_faces(self) -> int:

@@ -7,7 +7,8 @@ team map centred anywhere inside it) is optionally cut by a hallway strip, then 
 Room types follow size (the largest room is the living room, the smallest ones bathrooms). Furniture
 stands along walls (or, for tables with chairs, free in the room); a placement is accepted only if it
 stays 0.8 m clear of every doorway, overlaps nothing, keeps a 0.6 m wide free path between the room's
-doorways and leaves free floor within 1 m of every goal object (checked on a 10 cm grid of the room).
+doorways, leaves no free pocket larger than 0.5 m^2 cut off from them, and leaves reachable free floor
+within 1 m of every goal object (checked on a 10 cm grid of the room).
 
 Guarantees (tested): every house has a living room (sofa facing a tv on a stand), a bedroom (bed with at
 least one nightstand), a bathroom (toilet and sink) and a kitchen, and all six goal categories are
@@ -37,6 +38,8 @@ MIN_ROOM = 48  #: smallest room side, units (2.4 m)
 MIN_DOOR_OVERLAP = 24  #: shared wall needed for a doorway, units (0.9 m door + 0.15 m each side)
 DOOR_CLEAR = 0.8  #: free depth in front of a doorway (m)
 PATH_CLEARANCE = 0.35  #: free radius along paths between doorways, on the 10 cm grid (>= 0.3 true)
+ROBOT_CLEARANCE = 0.25  #: free radius a robot of radius 0.18 needs, on the 10 cm grid
+MAX_POCKET = 0.5  #: largest area (m^2) of robot-sized free floor allowed to be unreachable in a room
 GOAL_REACH = 0.85  #: max distance from a goal object to the free path region, on the grid (< 1.0 true)
 GRID = 0.1
 GAP = 0.04  #: gap kept between separately placed pieces
@@ -279,8 +282,7 @@ class _Placer:
             a, b = d.a * U, d.b * U
             m = (a + b) / 2
             if d.vertical:
-                inside_east = abs(d.c * U - x0) < 1e-9  # the door is on this room's west wall
-                if inside_east:
+                if abs(d.c * U - x0) < 1e-9:  # the doorway is in this room's west wall
                     self.door_zones.append((self.ix0, a - 0.1, self.ix0 + DOOR_CLEAR, b + 0.1))
                     anchors.append((self.ix0 + 0.45, m))
                 else:
@@ -349,10 +351,16 @@ class _Placer:
         for r in new_rects:
             occ[self._slices(r)] = True
         free = np.pad(~occ, 1, constant_values=False)
-        clear = ndimage.distance_transform_edt(free) * GRID >= PATH_CLEARANCE
-        labels, _ = ndimage.label(clear)
+        room = ndimage.distance_transform_edt(free) * GRID
+        labels, _ = ndimage.label(room >= PATH_CLEARANCE)
         ids = {int(labels[r + 1, c + 1]) for r, c in self.anchor_cells}
         if 0 in ids or len(ids) != 1:
+            return False
+        # no sizeable pocket of floor that the robot could stand on but not reach from the doorways
+        robot_labels, _ = ndimage.label(room >= ROBOT_CLEARANCE)
+        r0, c0 = self.anchor_cells[0]
+        pocket = (robot_labels > 0) & (robot_labels != robot_labels[r0 + 1, c0 + 1])
+        if float(pocket.sum()) * GRID * GRID > MAX_POCKET:
             return False
         goals = self.goal_rects + new_goal_rects
         if not goals:
@@ -513,7 +521,7 @@ def _bedroom(p: _Placer, rng: np.random.Generator) -> bool:
         _add_plants(p, rng, 1)
     area = (p.ix1 - p.ix0) * (p.iy1 - p.iy0)
     if area >= 12.0 and rng.random() < 0.4:
-        p.try_wall(rng, fu.desk_group(1.1, 0.6)[:1] + fu.desk_group(1.1, 0.6)[2:], tries=6)
+        p.try_wall(rng, fu.desk_group(1.1, 0.6, monitor=False), tries=6)
     if rng.random() < 0.4:
         p.try_wall(rng, [fu.simple_box("cabinet", _u(rng, 0.8, 1.2), 0.45, 0.85)], tries=6)
     return True
