@@ -156,3 +156,28 @@ def test_snap_sample_and_errors(door_grid: NavGrid) -> None:
         ng.sample_navigable(rng, np.zeros(ng.geometry.shape, dtype=bool))
     with pytest.raises(InputError):
         NavGrid.build(two_rooms(0.9), cell=0.0)
+
+
+def test_single_sided_sheet_walls_and_a_raised_floor() -> None:
+    """Scanned meshes have walls that are zero-thickness sheets; vertical rays never hit them."""
+    from conav.sim.scene import Scene
+
+    z0 = 1.3
+    floor_v = np.array([[0, 0, z0], [6, 0, z0], [6, 4, z0], [0, 4, z0]], dtype=np.float32)
+    # a sheet across x = 3 from y = 0 to y = 4: the two halves are disconnected
+    sheet_v = np.array([[3, 0, z0], [3, 4, z0], [3, 4, z0 + 2.5], [3, 0, z0 + 2.5]], dtype=np.float32)
+    scene = Scene(
+        scene_id="sheet",
+        vertices=np.concatenate([floor_v, sheet_v]),
+        faces=np.array([[0, 1, 2], [0, 2, 3], [4, 5, 6], [4, 6, 7]], dtype=np.int32),
+        face_instance=np.array([1, 1, 2, 2], dtype=np.int32),
+        face_color=np.full((4, 3), 128, dtype=np.uint8),
+        instances={},
+        floor_z=z0,
+    )
+    ng = NavGrid.build(scene)
+    assert ng.is_navigable(1.5, 2.0) and ng.is_navigable(4.5, 2.0)
+    assert not ng.is_navigable(3.0, 2.0) and not ng.is_navigable(2.9, 2.0)
+    assert ng.geodesic((1.5, 2.0), (4.5, 2.0)) == math.inf
+    assert ng.geodesic((1.0, 2.0), (1.9, 2.0)) == pytest.approx(0.9, abs=1e-9)
+    assert ng.geodesic((1.0, 2.0), (2.2, 2.0)) == pytest.approx(1.2, rel=0.01)
