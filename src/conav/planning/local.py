@@ -368,38 +368,50 @@ class FmmLocalPolicy:
         return [turn] * n90 + [Action.MOVE_FORWARD] * 2
 
     def _approach(self, pose: Pose, goal_xy: tuple[float, float], snap: MapSnapshot) -> Action | None:
-        """First action of the cheapest turn/forward sequence ending within ``stop_radius`` of the goal."""
+        """First action of the cheapest turn/forward sequence ending within ``stop_radius`` of the goal.
+
+        A sequence is up to ``APPROACH_MAX_MOVES`` forward steps, each after turning to one of the
+        headings ``yaw + k * turn``; it costs one per action. The search expands one forward step at a
+        time and drops partial sequences that can no longer end near the goal or that hit obstacles.
+        """
         r = self.robot
         k_max = int(180.0 // r.turn_deg)
         ks = np.arange(-k_max, k_max + 1)
         if (k_max * r.turn_deg) % 360.0 == 180.0:
             ks = ks[ks != -k_max]  # +180° and -180° are the same heading
+        unit = r.forward_step * np.stack([np.cos(pose.yaw + ks * r.turn), np.sin(pose.yaw + ks * r.turn)], 1)
         radius = self.cfg.stop_radius - APPROACH_MARGIN
+        goal = np.asarray(goal_xy, dtype=np.float64)
         clear = _clear_window(snap, pose, (APPROACH_MAX_MOVES + 1) * r.forward_step, r.radius)
+        # partial sequences: position, heading index into ks, first heading, cost so far
+        pos = np.array([[pose.x, pose.y]])
+        head = np.array([int(np.flatnonzero(ks == 0)[0])])
+        first = np.array([0])
+        cost = np.array([0.0])
         best: tuple[float, int] | None = None
         for moves in range(1, APPROACH_MAX_MOVES + 1):
-            seqs = np.stack(np.meshgrid(*([ks] * moves), indexing="ij"), axis=-1).reshape(-1, moves)
-            angles = pose.yaw + seqs * r.turn
-            steps = r.forward_step * np.stack([np.cos(angles), np.sin(angles)], axis=-1)
-            pts = np.cumsum(steps, axis=1) + np.array([pose.x, pose.y])
-            end = pts[:, -1]
-            ok = np.hypot(end[:, 0] - goal_xy[0], end[:, 1] - goal_xy[1]) <= radius
-            if not ok.any():
-                continue
-            # the segments must stay clear of obstacles (checked at their ends and midpoints)
-            starts = np.concatenate([np.broadcast_to([pose.x, pose.y], (len(pts), 1, 2)), pts[:, :-1]], 1)
-            mids = (starts + pts) / 2
-            ok &= clear(pts) & clear(mids)
-            if not ok.any():
-                continue
-            turns = np.abs(np.diff(np.concatenate([np.zeros((len(seqs), 1), int), seqs], 1), axis=1))
-            cost = (turns.sum(axis=1) + moves).astype(float)
-            cost[~ok] = np.inf
-            i = int(np.argmin(cost))
-            if best is None or cost[i] < best[0]:
-                best = (float(cost[i]), int(seqs[i, 0]))
-            if best[0] <= moves + 1:
-                break  # more forward steps cannot be cheaper
+            n, m = len(pos), len(ks)
+            new_pos = (pos[:, None, :] + unit[None, :, :]).reshape(-1, 2)
+            new_head = np.tile(np.arange(m), n)
+            new_first = np.where(moves == 1, ks[new_head], np.repeat(first, m))
+            new_cost = np.repeat(cost, m) + np.abs(ks[new_head] - ks[np.repeat(head, m)]) + 1.0
+            left = APPROACH_MAX_MOVES - moves
+            dist = np.hypot(*(new_pos - goal).T)
+            keep = dist <= left * r.forward_step + radius
+            if best is not None:
+                keep &= new_cost + (dist > radius) < best[0]
+            if keep.any():
+                mids = (np.repeat(pos, m, axis=0) + new_pos) / 2
+                idx = np.flatnonzero(keep)
+                keep[idx] = clear(new_pos[idx]) & clear(mids[idx])
+            done = keep & (dist <= radius)
+            if done.any():
+                i = int(np.flatnonzero(done)[np.argmin(new_cost[done])])
+                if best is None or new_cost[i] < best[0]:
+                    best = (float(new_cost[i]), int(new_first[i]))
+            pos, head, first, cost = new_pos[keep], new_head[keep], new_first[keep], new_cost[keep]
+            if len(pos) == 0:
+                break
         if best is None:
             return None
         k = best[1]
