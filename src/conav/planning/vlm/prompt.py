@@ -112,6 +112,14 @@ def _frontier_line(
     )
 
 
+def team_words(num_robots: int) -> str:
+    return "1 robot" if num_robots == 1 else f"{num_robots} robots"
+
+
+def robot_keys(num_robots: int) -> str:
+    return '"robot_0"' if num_robots == 1 else f'"robot_0" to "robot_{num_robots - 1}"'
+
+
 def output_example(num_robots: int) -> str:
     keys = ", ".join(f'"robot_{i}": "frontier_<id>"' for i in range(num_robots))
     return "{" + keys + ', "reason": "<one or two short sentences>"}'
@@ -139,7 +147,8 @@ def prompt_values(
         previous += f" There are fewer frontiers ({len(frontiers)}) than robots, so some robots share one."
     return {
         "num_robots": str(n),
-        "last_robot": str(n - 1),
+        "team": team_words(n),
+        "robot_keys": robot_keys(n),
         "robot_names": ", ".join(f"robot_{r.robot_id}" for r in ctx.robots),
         "target": ctx.target_category.replace("_", " "),
         "robot_list": "\n".join(_robot_line(r) for r in ctx.robots),
@@ -176,7 +185,7 @@ def repair_messages(
     """The conversation plus the invalid reply and a request that quotes what was wrong."""
     values = {
         "error": error,
-        "last_robot": str(num_robots - 1),
+        "robot_keys": robot_keys(num_robots),
         "frontier_names": ", ".join(f"frontier_{i}" for i in frontier_ids),
         "output_example": output_example(num_robots),
     }
