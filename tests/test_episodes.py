@@ -191,6 +191,10 @@ def test_load_episodes_prefix_stable_and_dataset_round_trip(tmp_path: Path) -> N
     four = load_episodes(SCENE, 4, seed=4)
     assert [s for s, _ in three] == [SCENE] * 3
     assert [e for _, e in four[:3]] == [e for _, e in three]
+    # a scene's episodes do not depend on the other scenes of the spec
+    pair = load_episodes("procedural:0-1", 3, seed=4)
+    assert [s for s, _ in pair] == ["procedural:0"] * 3 + [SCENE] * 3
+    assert [e for _, e in pair[3:]] == [e for _, e in three]
     index = generate_dataset(SCENE, 4, tmp_path, seed=4, progress=False)
     assert index == tmp_path / "val" / "val.json.gz"
     from_file = load_episodes(str(tmp_path), 3, seed=123)
@@ -201,3 +205,21 @@ def test_load_episodes_prefix_stable_and_dataset_round_trip(tmp_path: Path) -> N
         assert a.info == b.info
         assert [g.object_id for g in a.goals] == [g.object_id for g in b.goals]
         assert sum(len(g.view_points) for g in a.goals) == sum(len(g.view_points) for g in b.goals)
+
+
+def test_scan_scenes_keep_their_path(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Episodes of a mesh scene name the path they were loaded from, and a written dataset finds it."""
+    from conav.sim.hm3d_export import export_hm3d
+
+    export_hm3d(load_scene("procedural:2"), tmp_path / "scans", "house2")
+    monkeypatch.chdir(tmp_path)
+    spec = "scans/house2.glb"
+    eps = load_episodes(spec, 2, seed=0)
+    assert [(s, e.scene_id, e.episode_id) for s, e in eps] == [(spec, spec, f"{spec}:{i}") for i in range(2)]
+    generate_dataset(spec, 2, tmp_path / "ds", seed=0, progress=False)
+    assert (tmp_path / "ds" / "val" / "content" / "house2.json.gz").is_file()
+    back = load_episodes("ds", None, seed=0)
+    assert [s for s, _ in back] == [spec, spec]  # found as written, no scenes folder needed
+    assert [e.episode_id for _, e in back] == [e.episode_id for _, e in eps]
+    with_dir = load_episodes("ds", None, seed=0, scenes_dir="/data/scenes")
+    assert [s for s, _ in with_dir] == ["/data/scenes/scans/house2.glb"] * 2

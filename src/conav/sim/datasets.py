@@ -10,6 +10,7 @@ first K episodes of a scene are the same whether K or more are asked for.
 
 from __future__ import annotations
 
+import os
 import zlib
 from pathlib import Path
 
@@ -38,14 +39,25 @@ def scene_rng(seed: int, scene_id: str) -> np.random.Generator:
 
 
 def episodes_for_scene(spec: str, count: int, seed: int) -> list[Episode]:
-    """The first ``count`` episodes of the scene ``spec`` for ``seed``."""
+    """The first ``count`` episodes of the single-scene ``spec`` for ``seed``; they name ``spec`` as their
+    scene (``procedural:N``, or the mesh path as given)."""
     scene = load_scene(spec)
     renderer = make_renderer(scene)
     try:
         navgrid = NavGrid.build(scene, renderer=renderer)
-        return generate_episodes(scene, count, scene_rng(seed, scene.scene_id), navgrid, renderer)
+        rng = scene_rng(seed, spec)
+        return generate_episodes(scene, count, rng, navgrid, renderer, scene_id=spec)
     finally:
         renderer.close()
+
+
+def dataset_scene_spec(scene_id: str, scenes_dir: str | None) -> str:
+    """What to load for a dataset episode's scene: resolved against ``scenes_dir`` (default
+    ``data/scene_datasets``); without a scenes folder, a path that exists as written is used as is."""
+    resolved = resolve_scene_path(scene_id, scenes_dir or DEFAULT_SCENES_DIR)
+    if scenes_dir is None and not os.path.exists(resolved) and os.path.exists(scene_id):
+        return scene_id
+    return resolved
 
 
 def generate_dataset(
@@ -92,11 +104,10 @@ def load_episodes(
     if _is_dataset(spec_or_dir):
         counts: dict[str, int] = {}
         out: list[tuple[str, Episode]] = []
-        root = scenes_dir or DEFAULT_SCENES_DIR
         for ep in read_dataset(Path(spec_or_dir)):
             n = counts.get(ep.scene_id, 0)
             if episodes_per_scene is None or n < episodes_per_scene:
-                out.append((resolve_scene_path(ep.scene_id, root), ep))
+                out.append((dataset_scene_spec(ep.scene_id, scenes_dir), ep))
             counts[ep.scene_id] = n + 1
         return out
     count = DEFAULT_EPISODES_PER_SCENE if episodes_per_scene is None else episodes_per_scene

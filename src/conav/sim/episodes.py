@@ -188,8 +188,12 @@ def generate_episodes(
     navgrid: NavGrid | None = None,
     renderer: Renderer | None = None,
     min_geodesic: float = 2.0,
+    scene_id: str | None = None,
 ) -> list[Episode]:
     """``count`` ObjectNav episodes in ``scene``; deterministic for a given ``rng`` state.
+
+    ``scene_id`` (default ``scene.scene_id``) is what the episodes name their scene: for a scan, the path
+    it was loaded from, so that a written dataset can find it again.
 
     ``info`` holds ``geodesic_distance`` (start to the nearest view point on the grid),
     ``euclidean_distance`` (start to the nearest view point, in the floor plane) and
@@ -222,6 +226,7 @@ def generate_episodes(
         categories = sorted(pools)
         categories = [categories[k] for k in rng.permutation(len(categories))]
         geo = navgrid.geometry
+        sid = scene.scene_id if scene_id is None else scene_id
         episodes: list[Episode] = []
         nc = len(categories)
         for i in range(count):
@@ -237,8 +242,8 @@ def generate_episodes(
             closest = int(cg.closest[r, c])
             episodes.append(
                 Episode(
-                    episode_id=f"{scene.scene_id}:{i}",
-                    scene_id=scene.scene_id,
+                    episode_id=f"{sid}:{i}",
+                    scene_id=sid,
                     start_position=(sx, sy, float(scene.floor_z)),
                     start_yaw=yaw,
                     object_category=category,
