@@ -36,52 +36,63 @@ def _crop(snapshot: MapSnapshot, margin: int) -> tuple[int, int, int, int] | Non
     return max(0, r0 - margin), min(rows, r1 + margin), max(0, c0 - margin), min(cols, c1 + margin)
 
 
-def _fill_small_holes(unknown: NDArray[np.uint8], max_cells: int) -> NDArray[np.uint8]:
-    """Clear unknown components that do not touch the crop border and have at most ``max_cells``."""
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(unknown, connectivity=4)
-    if n <= 1:
-        return unknown
-    h, w = unknown.shape
-    x, y = stats[:, cv2.CC_STAT_LEFT], stats[:, cv2.CC_STAT_TOP]
-    bw, bh = stats[:, cv2.CC_STAT_WIDTH], stats[:, cv2.CC_STAT_HEIGHT]
-    inner = (x > 0) & (y > 0) & (x + bw < w) & (y + bh < h)
-    hole = inner & (stats[:, cv2.CC_STAT_AREA] <= max_cells)
-    hole[0] = False
-    if not hole.any():
-        return unknown
-    return np.where(hole[labels], 0, unknown).astype(np.uint8)
+def _frontier_unknown(explored: NDArray[np.bool_], max_hole_cells: int) -> NDArray[np.bool_]:
+    """Unknown cells that count for frontiers: all but small enclosed holes.
+
+    Unknown connected (4-neighbour) to the outside of the crop is found by one flood fill from a
+    padding ring; the rest are enclosed holes, of which only those above ``max_hole_cells`` count.
+    """
+    unknown = (~explored).view(np.uint8)
+    if max_hole_cells <= 0:
+        return unknown.view(bool)
+    pad = cv2.copyMakeBorder(unknown, 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=1)
+    cv2.floodFill(pad, None, (0, 0), 2, flags=4)
+    pad = pad[1:-1, 1:-1]
+    holes = pad == 1
+    outside: NDArray[np.bool_] = pad == 2
+    idx = np.flatnonzero(holes)
+    if len(idx) == 0:
+        return outside
+    n, labels = cv2.connectedComponents(holes.view(np.uint8), connectivity=4)
+    lab = labels.reshape(-1)[idx]
+    big = np.bincount(lab, minlength=n) > max_hole_cells
+    big[0] = False
+    if big.any():
+        keep = idx[big[lab]]
+        outside.reshape(-1)[keep] = True
+    return outside
 
 
-def _reachable(
-    traversible: NDArray[np.bool_],
-    robot_cells: list[tuple[int, int]] | None,
-    offset: tuple[int, int],
-    seed_radius: int,
-) -> NDArray[np.bool_]:
-    """Traversible cells of the crop, restricted to the components next to the robots when given."""
-    if robot_cells is None:
-        return traversible
-    n, labels = cv2.connectedComponents(traversible.astype(np.uint8), connectivity=8)
-    h, w = traversible.shape
-    seeds: set[int] = set()
-    for r, c in robot_cells:
-        rr, cc = r - offset[0], c - offset[1]
-        if not (0 <= rr < h and 0 <= cc < w):
-            continue
-        if labels[rr, cc] > 0:
-            seeds.add(int(labels[rr, cc]))
-            continue
-        # a robot centre inside the inflated obstacle band: use the nearest traversible cells
-        win = labels[
-            max(0, rr - seed_radius) : rr + seed_radius + 1, max(0, cc - seed_radius) : cc + seed_radius + 1
-        ]
-        seeds.update(int(v) for v in np.unique(win) if v > 0)
-    if not seeds:
-        return np.zeros_like(traversible)
-    lut = np.zeros(n, dtype=bool)
-    lut[list(seeds)] = True
-    out: NDArray[np.bool_] = lut[labels]
-    return out
+class _Reach:
+    """Which crop cells a robot can reach: traversible, and connected to a robot when robots are given."""
+
+    def __init__(
+        self,
+        traversible: NDArray[np.bool_],
+        robot_cells: list[tuple[int, int]] | None,
+        offset: tuple[int, int],
+        seed_radius: int,
+    ) -> None:
+        if robot_cells is None:
+            self.mask = traversible
+            return
+        img = traversible.astype(np.uint8)
+        h, w = img.shape
+        for r, c in robot_cells:
+            rr, cc = r - offset[0], c - offset[1]
+            if not (0 <= rr < h and 0 <= cc < w):
+                continue
+            if img[rr, cc] == 1:
+                cv2.floodFill(img, None, (cc, rr), 2, flags=8)
+                continue
+            # a robot centre inside the inflated obstacle band: start from the traversible cells nearby
+            ra, ca = max(0, rr - seed_radius), max(0, cc - seed_radius)
+            win = img[ra : rr + seed_radius + 1, ca : cc + seed_radius + 1]
+            wr, wc = np.nonzero(win == 1)
+            for sr, sc in zip(wr.tolist(), wc.tolist(), strict=True):
+                if img[ra + sr, ca + sc] == 1:
+                    cv2.floodFill(img, None, (ca + sc, ra + sr), 2, flags=8)
+        self.mask = img == 2
 
 
 def _nearest(rows: NDArray[np.int64], cols: NDArray[np.int64], centre: tuple[float, float]) -> int:
@@ -108,7 +119,7 @@ def _target_cell(
         blob = np.zeros((r1 - r0, c1 - c0), dtype=np.uint8)
         blob[rows - r0, cols - c0] = 1
         k = 2 * radius + 1
-        near = cv2.dilate(blob, np.ones((k, k), np.uint8)).astype(bool) & reach[r0:r1, c0:c1]
+        near = cv2.dilate(blob, np.ones((k, k), np.uint8)).view(bool) & reach[r0:r1, c0:c1]
         nr, nc = np.nonzero(near)
         if len(nr):
             i = _nearest(nr + r0, nc + c0, centre)
@@ -138,40 +149,38 @@ def extract_frontiers(
     if box is None or cap <= 0:
         return []
     r0, r1, c0, c1 = box
-    explored = snapshot.explored[r0:r1, c0:c1]
-    obstacle = snapshot.obstacle[r0:r1, c0:c1].view(np.uint8)
     free = snapshot.floor[r0:r1, c0:c1] & ~snapshot.obstacle[r0:r1, c0:c1]
-    unknown = (~explored).view(np.uint8)
-    if max_hole_cells > 0:
-        unknown = _fill_small_holes(unknown, max_hole_cells)
-    near_unknown = cv2.dilate(unknown, _CROSS).view(bool)
-    frontier = free & near_unknown
+    unknown = _frontier_unknown(snapshot.explored[r0:r1, c0:c1], max_hole_cells)
+    frontier = free & cv2.dilate(unknown.view(np.uint8), _CROSS).view(bool)
     if dil > 0:
         k = 2 * dil + 1
+        obstacle = snapshot.obstacle[r0:r1, c0:c1].view(np.uint8)
         frontier &= ~cv2.dilate(obstacle, np.ones((k, k), np.uint8)).view(bool)
-    n, labels, stats, cents = cv2.connectedComponentsWithStats(frontier.view(np.uint8), connectivity=8)
-    if n <= 1:
+    idx = np.flatnonzero(frontier)
+    if len(idx) == 0:
         return []
-    sizes = stats[1:, cv2.CC_STAT_AREA]
-    good = np.flatnonzero(sizes >= config.min_size) + 1
+    n, labels = cv2.connectedComponents(frontier.view(np.uint8), connectivity=8)
+    lab = labels.reshape(-1)[idx]
+    sizes = np.bincount(lab, minlength=n)
+    sizes[0] = 0
+    good = np.flatnonzero(sizes >= config.min_size)
     if len(good) == 0:
         return []
-    order = good[np.argsort(-stats[good, cv2.CC_STAT_AREA], kind="stable")][:cap]
+    order = good[np.argsort(-sizes[good], kind="stable")][:cap]
 
     reach = None
     if traversible is not None:
-        reach = _reachable(traversible[r0:r1, c0:c1], robot_cells, (r0, c0), target_radius)
-    rr, cc = np.nonzero(labels)
-    lab = labels[rr, cc]
+        reach = _Reach(traversible[r0:r1, c0:c1], robot_cells, (r0, c0), target_radius).mask
+    w = c1 - c0
     by_label = np.argsort(lab, kind="stable")
     starts = np.searchsorted(lab[by_label], order)
     out: list[Frontier] = []
     geo = snapshot.geometry
     for fid, k in enumerate(order):
-        size = int(stats[k, cv2.CC_STAT_AREA])
-        sel = by_label[starts[fid] : starts[fid] + size]
-        rows, cols = rr[sel].astype(np.int64), cc[sel].astype(np.int64)
-        centre = (float(cents[k, 1]), float(cents[k, 0]))  # (row, col) in the crop
+        size = int(sizes[k])
+        sel = idx[by_label[starts[fid] : starts[fid] + size]]
+        rows, cols = np.divmod(sel.astype(np.int64), w)
+        centre = (float(rows.mean()), float(cols.mean()))  # (row, col) in the crop
         tr, tc = _target_cell(rows, cols, centre, reach, target_radius)
         tr, tc = tr + r0, tc + c0
         x, y = geo.cell_to_world(tr, tc)
