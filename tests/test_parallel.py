@@ -162,3 +162,12 @@ def test_ray_retries_a_dead_worker_and_reports_errors(ray_local: Any, tmp_path: 
     errors = [r for r in out if is_error(r)]
     assert len(out) == 5 and [e["i"] for e in errors] == [3]
     assert errors[0]["error"] == "ValueError: bad episode 3" and errors[0]["attempts"] == 2
+
+
+def dies_always(task: dict[str, Any]) -> dict[str, Any]:
+    os._exit(5)
+
+
+def test_process_workers_that_never_finish_anything_stop_the_run() -> None:
+    with pytest.raises(RuntimeError, match="died 4 times in a row"):
+        list(run_tasks(tasks(10), dies_always, backend="process", workers=1, retries=0, progress=False))

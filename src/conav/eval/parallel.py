@@ -221,6 +221,8 @@ def _run_process(
     attempts = [0] * len(items)
     inflight: dict[Future[Record], int] = {}
     pool: ProcessPoolExecutor | None = None
+    #: pool breaks since a task last completed; workers that cannot even start would break it forever
+    breaks_in_a_row = 0
 
     def charge(i: int, exc: BaseException, again: deque[int]) -> Outcome | None:
         attempts[i] += 1
@@ -253,16 +255,25 @@ def _run_process(
                 i = inflight.pop(fut)
                 exc = fut.exception()
                 if exc is None:
+                    breaks_in_a_row = 0
                     yield i, fut.result(), None
                 elif isinstance(exc, BrokenProcessPool):
                     broken.append((i, exc))
                 else:
+                    breaks_in_a_row = 0
                     out = charge(i, exc, isolate if isolating else queue)
                     if out is not None:
                         yield out
             if broken:
                 pool.shutdown(wait=True, cancel_futures=True)
                 pool = None
+                breaks_in_a_row += 1
+                if breaks_in_a_row > max(3, 2 * workers) * (retries + 1):
+                    raise RuntimeError(
+                        f"worker processes died {breaks_in_a_row} times in a row without finishing a task; "
+                        "do they start at all? (with the spawn start method the main module needs an "
+                        "`if __name__ == '__main__':` guard)"
+                    )
                 if len(broken) == 1:
                     # it ran alone (or was the only one running): it killed its worker
                     i, exc = broken[0]
@@ -302,7 +313,9 @@ def _run_ray(
     ray = _import_ray()
     started = False
     if not ray.is_initialized():
-        opts: dict[str, Any] = {"include_dashboard": False, "runtime_env": {"env_vars": env}}
+        opts: dict[str, Any] = {"include_dashboard": False}
+        if env:
+            opts["runtime_env"] = {"env_vars": env}
         try:
             if address:
                 ray.init(address=address, **opts)
