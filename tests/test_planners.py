@@ -153,7 +153,7 @@ def test_robots_never_share_a_frontier_while_enough_exist(name: str) -> None:
         frontier(i, c, size=10 + 5 * i) for i, c in enumerate([(10, 10), (12, 14), (80, 80), (50, 90)])
     ]
     # all three robots close to the same two frontiers
-    robots = [robot_at(0, (11, 11)), robot_at(1, (13, 12)), robot_at(2, (15, 15))]
+    robots = [robot_at(0, (20, 20)), robot_at(1, (22, 24)), robot_at(2, (26, 26))]
     out = make_planner(config(name, robots=3)).assign(context(snap, frontiers, robots))
     ids = [g.frontier_id for g in out.goals]
     assert all(g.kind == "frontier" for g in out.goals)
@@ -187,7 +187,7 @@ def test_greedy_orders_robots_by_globally_smallest_distance() -> None:
     snap = make_snapshot(open_room())
     # robot 1 is closest to frontier 0 and gets it, although robot 0 also has frontier 0 as its nearest
     frontiers = [frontier(0, (50, 50)), frontier(1, (50, 80))]
-    robots = [robot_at(0, (50, 40)), robot_at(1, (50, 47))]
+    robots = [robot_at(0, (50, 30)), robot_at(1, (50, 59))]
     out = make_planner(config("greedy")).assign(context(snap, frontiers, robots))
     assert [g.frontier_id for g in out.goals] == [1, 0]
 
@@ -271,13 +271,24 @@ def test_frontier_planner_falls_back_when_all_frontiers_unreachable() -> None:
 
 def test_stuck_robot_is_not_sent_back_to_its_frontier() -> None:
     snap = make_snapshot(open_room())
-    frontiers = [frontier(0, (50, 55)), frontier(1, (50, 90))]
+    frontiers = [frontier(0, (50, 62)), frontier(1, (50, 90))]
     robot = robot_at(0, (50, 50))
     first = make_planner(config("greedy", 1)).assign(context(snap, frontiers, [robot]))
     assert first.goals[0].frontier_id == 0
     robot.goal, robot.stuck = first.goals[0], True
     again = make_planner(config("greedy", 1)).assign(context(snap, frontiers, [robot], events={"stuck"}))
     assert again.goals[0].frontier_id == 1
+
+
+@pytest.mark.parametrize("name", FRONTIER_PLANNERS)
+def test_frontier_the_robot_stands_at_is_not_given_again(name: str) -> None:
+    snap = make_snapshot(open_room())
+    frontiers = [frontier(0, (50, 52)), frontier(1, (50, 90))]  # 0 is 0.1 m from the robot
+    out = make_planner(config(name, 1)).assign(context(snap, frontiers, [robot_at(0, (50, 50))]))
+    assert out.goals[0].frontier_id == 1
+    # ... unless it is the only one
+    only = make_planner(config(name, 1)).assign(context(snap, frontiers[:1], [robot_at(0, (50, 50))]))
+    assert only.goals[0].frontier_id == 0
 
 
 @pytest.mark.parametrize("name", ("random", "random_explored", *FRONTIER_PLANNERS))
@@ -330,3 +341,60 @@ def test_distance_costs_are_metres() -> None:
     )
     assert out.info["costs_m"][0][0] == pytest.approx(3.0, abs=0.1)
     assert math.isclose(out.goals[0].xy[0], 90.5 * RES)
+
+
+# --------------------------------------------------------------------------- geodesic helpers
+def test_distance_field_metres_crop_and_walls() -> None:
+    from conav.planning.geodesic import compute_field, crop_box, distance_from
+
+    trav = np.ones((100, 100), bool)
+    full = distance_from(trav, (50, 50), RES)
+    assert full[50, 70] == pytest.approx(1.0, abs=0.03)
+    assert full[50 + 14, 50 + 14] == pytest.approx(14 * math.sqrt(2) * RES, rel=0.05)
+    trav[40, 10:90] = False  # a wall with both ends open
+    box = crop_box(trav.shape, (30, 60, 30, 70), margin=5, include=[(50, 50)])
+    cropped = compute_field(trav, (50, 50), RES, box)
+    assert box == (25, 65, 25, 75)
+    # the crop cuts the way around the wall: the cell behind it is unreachable inside the crop
+    assert math.isinf(cropped.value((35, 50)))
+    assert math.isinf(cropped.value((90, 90)))  # outside the crop
+    around = compute_field(trav, (50, 50), RES)
+    assert 4.0 < around.value((35, 50)) < 6.0
+    narrow = compute_field(trav, (50, 50), RES, max_dist=1.0)
+    assert math.isfinite(narrow.value((50, 65))) and math.isinf(narrow.value((50, 90)))
+
+
+def test_clearance_slows_paths_near_walls_only() -> None:
+    from conav.planning.geodesic import compute_field
+
+    trav = np.ones((60, 60), bool)
+    trav[:, :5] = False
+    plain = compute_field(trav, (30, 40), RES)
+    slow = compute_field(trav, (30, 40), RES, clearance=0.25)
+    assert slow.value((30, 30)) == pytest.approx(plain.value((30, 30)), abs=1e-6)  # open floor
+    assert slow.value((30, 6)) > plain.value((30, 6)) + 0.05  # next to the wall
+
+
+def test_open_around_frees_the_robot_but_not_obstacles() -> None:
+    from conav.planning.geodesic import inflate, open_around
+
+    obstacle = np.zeros((30, 30), bool)
+    obstacle[15, 18] = True
+    trav = ~inflate(obstacle, 4)
+    assert not trav[15, 15]
+    opened = open_around(trav, obstacle, (15, 15), 4)
+    assert opened[15, 15] and opened[15, 17] and not opened[15, 18]
+    assert not trav[15, 15]  # the input is left alone
+
+
+def test_field_cache_reuses_until_the_map_changes() -> None:
+    from conav.planning.geodesic import FieldCache
+
+    trav = np.ones((80, 80), bool)
+    cache = FieldCache()
+    a = cache.get(trav, (10, 10), RES)
+    assert cache.get(trav, (10, 10), RES) is a
+    trav[40, :] = False
+    b = cache.get(trav, (10, 10), RES)
+    assert b is not a and math.isinf(b.value((70, 10)))
+    assert (cache.hits, cache.misses) == (1, 2)

@@ -214,7 +214,7 @@ class FrontierPlanner(GlobalPlanner):
         costs = frontier_costs(fields, frontiers, self.window)
         scores = self.scores(costs, ctx)
         scores = np.where(np.isfinite(costs), scores, -np.inf)
-        scores = _avoid_stuck_goals(scores, frontiers, ctx)
+        scores = _avoid_stuck_goals(scores, frontiers, ctx, self.config.local.goal_radius)
         if self.method == "independent":
             chosen: list[int | None] = [
                 int(np.argmax(row)) if np.isfinite(row).any() else None for row in scores
@@ -254,18 +254,21 @@ def _round(v: float) -> float | None:
 
 
 def _avoid_stuck_goals(
-    scores: NDArray[np.float64], frontiers: Sequence[Frontier], ctx: PlanningContext
+    scores: NDArray[np.float64], frontiers: Sequence[Frontier], ctx: PlanningContext, reached_radius: float
 ) -> NDArray[np.float64]:
-    """A stuck robot does not get the frontier it was stuck on again, if it has another option."""
+    """Frontiers a robot should not get again, if it has another option: one it already stands at (it
+    would report "reached" at once), and the one it was stuck on."""
     out = scores.copy()
+    if not frontiers:
+        return out
+    t = np.array([f.target_xy for f in frontiers])
     for i, robot in enumerate(ctx.robots):
+        bad = np.hypot(t[:, 0] - robot.pose.x, t[:, 1] - robot.pose.y) <= reached_radius
         goal = robot.goal
-        if not robot.stuck or goal is None or goal.kind != "frontier" or not frontiers:
-            continue
-        t = np.array([f.target_xy for f in frontiers])
-        near = np.hypot(t[:, 0] - goal.xy[0], t[:, 1] - goal.xy[1]) < STUCK_AVOID_RADIUS
-        if (np.isfinite(out[i]) & ~near).any():
-            out[i, near] = -np.inf
+        if robot.stuck and goal is not None and goal.kind == "frontier":
+            bad |= np.hypot(t[:, 0] - goal.xy[0], t[:, 1] - goal.xy[1]) < STUCK_AVOID_RADIUS
+        if bad.any() and (np.isfinite(out[i]) & ~bad).any():
+            out[i, bad] = -np.inf
     return out
 
 

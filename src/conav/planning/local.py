@@ -58,6 +58,8 @@ APPROACH_MAX_MOVES = 4
 APPROACH_MARGIN = 0.02
 #: replans towards the same goal march only this much (m) beyond the robot's previous distance
 NARROW_BAND_SLACK = 2.0
+#: a new goal's field is first marched to this multiple of the straight-line distance (plus the slack)
+NEW_GOAL_BAND_FACTOR = 1.5
 #: paths are pushed this far (m) away from the inflated obstacles where there is room (see compute_field)
 PATH_CLEARANCE = 0.25
 
@@ -278,12 +280,14 @@ class FmmLocalPolicy:
                 self._plan = _Plan(fld, key, prev.source, True, self._step)
                 return
         sources = _goal_sources(goal_cell, trav, radius_cells(self.cfg.inflation_radius, res) + 2)
-        band = None
-        if prev is not None and prev.goal_key == key and not prev.substitute:
-            # same goal: the robot is about as far as last time, so march only a band around that
-            before = prev.field.value(cell)
-            if math.isfinite(before):
-                band = before + NARROW_BAND_SLACK
+        # march only as far as the robot probably is: its distance last time for the same goal, else a
+        # multiple of the straight-line distance; the full crop when that band does not reach it
+        before = prev.field.value(cell) if prev is not None and prev.goal_key == key else math.inf
+        if math.isfinite(before) and prev is not None and not prev.substitute:
+            band: float | None = before + NARROW_BAND_SLACK
+        else:
+            straight = math.hypot(goal_cell[0] - cell[0], goal_cell[1] - cell[1]) * res
+            band = NEW_GOAL_BAND_FACTOR * straight + NARROW_BAND_SLACK
         fld = compute_field(trav, sources, res, box, max_dist=band, clearance=PATH_CLEARANCE)
         self.counters["fields"] += 1
         if band is not None and not math.isfinite(fld.value(cell)):
