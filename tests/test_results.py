@@ -151,7 +151,7 @@ def test_result_keys(tmp_path: Path) -> None:
 def test_killed_run_then_resume_has_no_duplicates_and_no_gaps(tmp_path: Path) -> None:
     path = tmp_path / "r.jsonl"
     n = 60
-    proc = subprocess.Popen(writer(path, "p", n, pad=50_000, delay=0.02))
+    proc = subprocess.Popen(writer(path, "p", n, pad=50_000, delay=0.05))
     deadline = time.monotonic() + 30
     while time.monotonic() < deadline:
         if path.exists() and path.read_bytes().count(b"\n") >= 10:
