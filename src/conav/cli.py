@@ -37,19 +37,32 @@ def _add_team_args(p: argparse.ArgumentParser, multi: bool = False) -> None:
     p.add_argument("--replan-every", type=int, default=25, help="global replanning period in steps")
     p.add_argument("--cu-lambda", type=float, default=None, help="cost-utility trade-off lambda")
     p.add_argument("--miss-rate", type=float, default=0.0, help="oracle detector: miss probability")
-    p.add_argument("--false-positive-rate", type=float, default=0.0,
-                   help="oracle detector: false positives per frame")
+    p.add_argument(
+        "--false-positive-rate", type=float, default=0.0, help="oracle detector: false positives per frame"
+    )
     p.add_argument("--odometry-noise", type=float, default=0.0, help="odometry noise per metre moved")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override any config field, e.g. --set local.lookahead=0.75 (JSON values)")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override any config field, e.g. --set local.lookahead=0.75 (JSON values)",
+    )
     g = p.add_argument_group("VLM planner (--planner vlm)")
-    g.add_argument("--vlm-base-url", default=None, help="OpenAI-compatible endpoint, e.g. http://localhost:8000/v1")
+    g.add_argument(
+        "--vlm-base-url", default=None, help="OpenAI-compatible endpoint, e.g. http://localhost:8000/v1"
+    )
     g.add_argument("--vlm-model", default="gpt-4o")
-    g.add_argument("--vlm-api-key-env", default="OPENAI_API_KEY",
-                   help="environment variable holding the API key")
+    g.add_argument(
+        "--vlm-api-key-env", default="OPENAI_API_KEY", help="environment variable holding the API key"
+    )
     g.add_argument("--vlm-cache", default=None, metavar="DIR", help="reply cache directory")
-    g.add_argument("--vlm-cache-mode", default=None, choices=["off", "read", "write", "readwrite"],
-                   help="default: readwrite when --vlm-cache is given, else off")
+    g.add_argument(
+        "--vlm-cache-mode",
+        default=None,
+        choices=["off", "read", "write", "readwrite"],
+        help="default: readwrite when --vlm-cache is given, else off",
+    )
     g.add_argument("--vlm-map", default="semantic", choices=["semantic", "obstacle"])
     g.add_argument("--vlm-images", default="per_frontier", choices=["per_frontier", "composite"])
     g.add_argument("--vlm-fallback", default="cost_utility", help="classical planner used on bad replies")
@@ -170,8 +183,8 @@ def _print_record(r: dict[str, Any]) -> None:
 
 # ---------------------------------------------------------------------------------------------- eval
 def cmd_eval(args: argparse.Namespace) -> int:
-    from conav.eval.runner import build_tasks, run_eval
     from conav.eval.results import read_results
+    from conav.eval.runner import build_tasks, run_eval
     from conav.eval.tables import format_table1, format_table2, summarize
     from conav.sim.datasets import load_episodes
 
@@ -186,8 +199,15 @@ def cmd_eval(args: argparse.Namespace) -> int:
     base = _config_from(args, robot_counts[0], planners[0])
     tasks = build_tasks(episodes, base, planners, robot_counts)
     out = Path(args.out)
-    for _ in run_eval(tasks, out, resume=args.resume, backend=args.backend, workers=args.workers,
-                      ray_address=args.ray_address, progress=not args.no_progress):
+    for _ in run_eval(
+        tasks,
+        out,
+        resume=args.resume,
+        backend=args.backend,
+        workers=args.workers,
+        ray_address=args.ray_address,
+        progress=not args.no_progress,
+    ):
         pass
     keys = {t.key for t in tasks}
     from conav.eval.results import result_key
@@ -215,8 +235,11 @@ def cmd_demo(args: argparse.Namespace) -> int:
     scene_spec, episode = load_episodes(args.scene, args.episode + 1, seed=args.seed)[args.episode]
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    print(f"conav demo: {args.robots} robots search {scene_spec} for a {episode.object_category} "
-          f"(planner {planner})", flush=True)
+    print(
+        f"conav demo: {args.robots} robots search {scene_spec} for a {episode.object_category} "
+        f"(planner {planner})",
+        flush=True,
+    )
     hook, finish = _video_hook(out, episode, cfg, True)
     record = run_episode(scene_spec, episode, cfg, on_step=hook)
     files = finish()
@@ -235,8 +258,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
 def cmd_bench(args: argparse.Namespace) -> int:
     from conav.eval.bench import run_bench
 
-    report = run_bench(quick=args.quick, profile=Path(args.profile) if args.profile else None,
-                       threads=args.threads)
+    report = run_bench(
+        quick=args.quick, profile=Path(args.profile) if args.profile else None, threads=args.threads
+    )
     if args.json:
         print(json.dumps(report, allow_nan=False))
     else:
@@ -250,8 +274,14 @@ def cmd_bench(args: argparse.Namespace) -> int:
 def cmd_episodes_generate(args: argparse.Namespace) -> int:
     from conav.sim.datasets import generate_dataset
 
-    path = generate_dataset(args.scenes, args.per_scene, Path(args.out), seed=args.seed, split=args.split,
-                            progress=not args.no_progress)
+    path = generate_dataset(
+        args.scenes,
+        args.per_scene,
+        Path(args.out),
+        seed=args.seed,
+        split=args.split,
+        progress=not args.no_progress,
+    )
     print(f"wrote {path}")
     return 0
 
@@ -285,8 +315,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes-per-scene", type=int, default=None)
     p.add_argument("--out", required=True, help="results JSONL file (appended)")
     p.add_argument("--workers", type=int, default=1)
-    p.add_argument("--backend", default=None, choices=["serial", "process", "ray"],
-                   help="default: serial for 1 worker, process otherwise")
+    p.add_argument(
+        "--backend",
+        default=None,
+        choices=["serial", "process", "ray"],
+        help="default: serial for 1 worker, process otherwise",
+    )
     p.add_argument("--ray-address", default=None, help="existing Ray cluster (default: start a local one)")
     p.add_argument("--resume", action="store_true", help="skip episodes already in --out")
     p.add_argument("--no-progress", action="store_true")

@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from conav.core.config import TeamConfig
-from conav.core.geometry import MapGeometry
+from conav.core.geometry import MapGeometry, wrap_angle
 from conav.core.interfaces import (
     Assignment,
     Detector,
@@ -28,7 +28,7 @@ from conav.core.interfaces import (
     RobotState,
     TargetObject,
 )
-from conav.core.types import Action, Observation
+from conav.core.types import Action, Detection, Observation
 from conav.mapping.frontiers import extract_frontiers
 from conav.mapping.team_map import TeamMap
 from conav.planning.geodesic import traversible_grid
@@ -37,6 +37,12 @@ from conav.planning.stopping import choose_stop_goal
 
 #: a frontier goal counts as vanished when no frontier cell is left within this radius of it (metres)
 FRONTIER_VANISH_RADIUS = 0.5
+#: a STOP is confirmed only when the stopping robot's own frame shows the target this close (metres)
+STOP_VIEW_DISTANCE = 1.5
+#: turns a robot at its stopping cell makes looking for the target before the cell is given up
+STOP_SEARCH_TURNS = 12
+#: cells within this radius of a given-up stopping cell are not offered again (metres)
+REJECT_RADIUS = 0.3
 
 
 @dataclass
@@ -65,6 +71,9 @@ class TeamState:
     approach_robot: int | None = None
     target: TargetObject | None = None
     target_seen_step: int | None = None
+    #: stopping cells given up because the target was not in view from them
+    rejected_stops: list[tuple[float, float]] = field(default_factory=list)
+    stop_search_turns: int = 0
     last_plan_step: int = -(10**9)
     plans: int = 0
     stuck_events: int = 0
@@ -94,6 +103,7 @@ class TeamAgent:
         self.rng = np.random.default_rng(0)
         self._events: set[str] = set()
         self._snapshot: MapSnapshot | None = None
+        self._detections: dict[int, list[Detection]] = {}
         self._traversible: NDArray[np.bool_] | None = None
 
     # ------------------------------------------------------------------ episode
@@ -167,8 +177,16 @@ class TeamAgent:
             goal = self._goal_for(rid, st.assignment)
             robot.goal = goal
             decision = self.policies[rid].act(
-                obs.pose, obs.camera_pitch, goal, snap, obs.collided, stop_at_goal=goal.kind == "target"
+                obs.pose,
+                obs.camera_pitch,
+                goal,
+                snap,
+                obs.collided,
+                stop_at_goal=goal.kind == "target",
+                traversible=traversible,
             )
+            if decision.action == Action.STOP:
+                decision.action = self._confirm_stop(obs)
             if decision.reached and goal.kind != "target":
                 self._events.add("reached")
             if decision.stuck:
@@ -186,10 +204,11 @@ class TeamAgent:
         for obs in observations:
             t0 = time.perf_counter()
             detections = self.detector.detect(obs)
+            self._detections[obs.robot_id] = detections
             t1 = time.perf_counter()
             self.team_map.update(obs, detections, self.target_category)
             if obs.collided:
-                self.team_map.mark_collision(obs.pose, robot.radius, robot.forward_step)
+                self.team_map.mark_collision(obs.pose, robot.radius, robot.forward_step, obs.robot_id)
             t2 = time.perf_counter()
             self.timings.perception.append(t1 - t0)
             self.timings.map_update.append(t2 - t1)
@@ -217,8 +236,11 @@ class TeamAgent:
         newly_found = st.target is None
         st.target = target
         if newly_found or st.step % 5 == 0 or st.stop_robot is None:
-            choice = choose_stop_goal(snap, target, robots, traversible, self.config.local.stop_max_distance)
+            candidates = self._without_rejected(traversible)
+            choice = choose_stop_goal(snap, target, robots, candidates, self.config.local.stop_max_distance)
             if choice is not None:
+                if (st.stop_robot, st.stop_goal) != choice:
+                    st.stop_search_turns = 0
                 st.stop_robot, st.stop_goal = choice
                 st.approach_robot = None
             elif st.stop_robot is None:
@@ -228,6 +250,52 @@ class TeamAgent:
                 st.approach_robot = nearest.robot_id
         if newly_found:
             self._events.add("target_found")
+
+    def _sees_target(self, obs: Observation) -> bool:
+        """Does this robot's own current frame show the target category, close enough to stop?"""
+        min_pixels = self.config.perception.min_pixels
+        for det in self._detections.get(obs.robot_id, []):
+            if det.category != self.target_category:
+                continue
+            depth = obs.depth[det.mask]
+            depth = depth[depth > 0]
+            if depth.size >= min_pixels and float(np.median(depth)) <= STOP_VIEW_DISTANCE:
+                return True
+        return False
+
+    def _confirm_stop(self, obs: Observation) -> Action:
+        """STOP only with the target in view; otherwise turn to look for it, then give the cell up."""
+        st = self.state
+        if self._sees_target(obs):
+            return Action.STOP
+        st.stop_search_turns += 1
+        if st.stop_search_turns > STOP_SEARCH_TURNS and st.stop_goal is not None:
+            st.rejected_stops.append(st.stop_goal.xy)
+            st.stop_robot, st.stop_goal, st.stop_search_turns = None, None, 0
+            self._events.add("stop_rejected")
+            return Action.TURN_LEFT
+        target = st.target
+        if target is None:
+            return Action.TURN_LEFT
+        bearing = np.arctan2(target.centre_xy[1] - obs.pose.y, target.centre_xy[0] - obs.pose.x)
+        error = wrap_angle(float(bearing) - obs.pose.yaw)
+        if abs(error) < np.radians(15) or st.stop_search_turns > 3:
+            # facing it (or the bearing did not help): sweep to the left
+            return Action.TURN_LEFT
+        return Action.TURN_LEFT if error > 0 else Action.TURN_RIGHT
+
+    def _without_rejected(self, traversible: NDArray[np.bool_]) -> NDArray[np.bool_]:
+        if not self.state.rejected_stops:
+            return traversible
+        out = traversible.copy()
+        g = self.geometry
+        k = int(np.ceil(REJECT_RADIUS / g.resolution))
+        for x, y in self.state.rejected_stops:
+            r, c = g.world_to_cell(x, y)
+            r0, r1 = max(int(r) - k, 0), min(int(r) + k + 1, g.rows)
+            c0, c1 = max(int(c) - k, 0), min(int(c) + k + 1, g.cols)
+            out[r0:r1, c0:c1] = False
+        return out
 
     def _goal_for(self, robot_id: int, assignment: Assignment) -> Goal:
         st = self.state

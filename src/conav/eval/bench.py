@@ -111,7 +111,7 @@ def run_bench(quick: bool = False, profile: Path | None = None, threads: int = 2
     if prof:
         prof.enable()
     agent, step_times, total = _run_steps(assets, episode, cfg, steps)
-    if prof:
+    if prof is not None and profile is not None:
         prof.disable()
         profile.parent.mkdir(parents=True, exist_ok=True)
         prof.dump_stats(str(profile))
@@ -174,8 +174,11 @@ def format_report(report: dict[str, Any]) -> str:
         mark = ""
         if budget is not None and isinstance(val, (int, float)):
             mark = f"  (budget {budget:g}{unit}: {'ok' if val <= budget else 'OVER'})"
-        lines.append(f"  {label:<40} {val:>9.3f} {unit}{mark}" if isinstance(val, (int, float)) else
-                     f"  {label:<40} {val}")
+        lines.append(
+            f"  {label:<40} {val:>9.3f} {unit}{mark}"
+            if isinstance(val, (int, float))
+            else f"  {label:<40} {val}"
+        )
     sc = report.get("scaling", {})
     lines.append("  team step by robots: " + ", ".join(f"{k}: {v:.1f} ms" for k, v in sc.items()))
     return "\n".join(lines)

@@ -88,8 +88,16 @@ def run_episode(
                 on_step(sim.step_count, observations, agent, sim)
     finally:
         planner.close()
-    return _score(scene_spec, episode, config, sim, agent, assets.navgrid, planner.episode_stats(),
-                  time.perf_counter() - t_start)
+    return _score(
+        scene_spec,
+        episode,
+        config,
+        sim,
+        agent,
+        assets.navgrid,
+        planner.episode_stats(),
+        time.perf_counter() - t_start,
+    )
 
 
 def _score(

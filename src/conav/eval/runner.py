@@ -85,8 +85,9 @@ def run_eval(
     todo = [t for t in tasks if t.key not in done]
     if done:
         print(f"resume: {len(tasks) - len(todo)} of {len(tasks)} episodes already in {out}", file=sys.stderr)
-    for record in run_tasks(todo, run_task, backend=backend, workers=workers, ray_address=ray_address,
-                            progress=progress):
+    for record in run_tasks(
+        todo, run_task, backend=backend, workers=workers, ray_address=ray_address, progress=progress
+    ):
         if "error" in record:
             print(f"episode failed: {record.get('error')}", file=sys.stderr)
             continue

@@ -64,8 +64,13 @@ class EpisodeVideo:
         if self._last is not None:
             snap, sim = self._last
             img = render_episode_summary(
-                snap, [list(map(tuple, p)) for p in sim.paths], list(sim.true_poses), self.episode,
-                stop_robot=sim.stop_robot, steps=sim.step_count, mode="blend",
+                snap,
+                [list(map(tuple, p)) for p in sim.paths],
+                list(sim.true_poses),
+                self.episode,
+                stop_robot=sim.stop_robot,
+                steps=sim.step_count,
+                mode="blend",
             )
             files.append(save_image(img, self.summary_path))
         return files
