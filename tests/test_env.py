@@ -228,3 +228,18 @@ def test_bad_inputs(room) -> None:
         sim.step([F])
     with pytest.raises(InputError):
         sim.reset(episode(), 0, seed=0)
+
+
+def test_start_just_off_the_grid_is_moved_onto_it(room) -> None:
+    _, _, navgrid = room
+    sim = make_sim(room)
+    assert not navgrid.is_navigable(2.9, 0.0)  # 0.1 m from the wall at x = 3
+    obs = sim.reset(episode(2.9, 0.0, math.pi), 2, seed=0)
+    x, y = sim.start_xy
+    assert navgrid.is_navigable(x, y) and math.hypot(x - 2.9, y) < 0.3
+    assert obs[0].true_pose.x == x and sim.paths[1][0] == (x, y)
+    sim.step([F, F])
+    assert sim.true_poses[0].x == pytest.approx(x - 0.25)
+    # an open start is kept exactly
+    sim.reset(episode(0.123, -0.456, 0.0), 1, seed=0)
+    assert sim.start_xy == (0.123, -0.456)

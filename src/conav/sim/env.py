@@ -73,6 +73,7 @@ class MultiRobotSim:
         self._stop_robot: int | None = None
         self._over = True
         self._noise_rng = np.random.default_rng(0)
+        self._start = (0.0, 0.0)
 
     # ------------------------------------------------------------ properties
     @property
@@ -114,6 +115,11 @@ class MultiRobotSim:
         return [list(p) for p in self._paths]
 
     @property
+    def start_xy(self) -> tuple[float, float]:
+        """Where the robots started: the episode start, moved onto the grid if it was just off it."""
+        return self._start
+
+    @property
     def episode(self) -> Episode | None:
         return self._episode
 
@@ -131,6 +137,12 @@ class MultiRobotSim:
         self._episode = episode
         rng = np.random.default_rng(seed)
         x, y = float(episode.start_position[0]), float(episode.start_position[1])
+        # a start slightly off this grid (e.g. a Habitat episode near a wall) would leave the robots
+        # unable to move: start on the nearest navigable cell within 0.5 m instead
+        snapped = self.navgrid.snap(x, y, max_dist=0.5)
+        if snapped is not None:
+            x, y = snapped
+        self._start = (x, y)
         yaws = start_yaws(episode.start_yaw, num_robots, rng)
         self._poses = [Pose(x, y, wrap_angle(yw)) for yw in yaws]
         self._believed = list(self._poses)
