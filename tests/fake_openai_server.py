@@ -7,18 +7,22 @@ Usage::
         ... base_url=server.base_url ...
         server.requests  # the decoded JSON bodies received, in order
 
-Each request to POST /v1/chat/completions takes the next scripted item; when the script is empty the
-``default`` item answers (a 500 unless set). Items: ``reply(content)``, ``fault(status, message)``,
-``delay(seconds, then)`` (answers ``then`` after sleeping: with a client timeout shorter than the delay it
-is a timeout). ``rejects_json_mode = True`` makes the server answer every request that asks for JSON mode
-with a 400 about ``response_format`` (as servers without it do), without taking a scripted item.
+Each request to POST /v1/chat/completions takes the next scripted item; when the script is empty,
+``responder(body)`` answers if set (``valid_assignment`` answers any decision of the conav VLM planner
+correctly, for end-to-end runs), else the ``default`` item (a 500 unless set).
+Items: ``reply(content)``, ``fault(status, message)``, ``delay(seconds, then)`` (answers ``then`` after
+sleeping: with a client timeout shorter than the delay it is a timeout). ``rejects_json_mode = True``
+makes the server answer every request that asks for JSON mode with a 400 about ``response_format`` (as
+servers without it do), without taking a scripted item.
 """
 
 from __future__ import annotations
 
 import json
+import re
 import threading
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from typing import Any
@@ -51,6 +55,31 @@ def delay(seconds: float, then: Item) -> Item:
     return Item("delay", seconds=seconds, then=then)
 
 
+def _request_text(body: dict[str, Any]) -> str:
+    texts = []
+    for msg in body.get("messages", []):
+        content = msg.get("content")
+        if isinstance(content, str):
+            texts.append(content)
+        elif isinstance(content, list):
+            texts.extend(p.get("text", "") for p in content if p.get("type") == "text")
+    return "\n".join(texts)
+
+
+def valid_assignment(body: dict[str, Any]) -> Item:
+    """A correct reply to a conav planner request: robot i gets the i-th listed frontier (cyclically)."""
+    text = _request_text(body)
+    frontiers = list(dict.fromkeys(int(m) for m in re.findall(r"^- frontier_(\d+):", text, re.MULTILINE)))
+    robots = sorted(set(int(m) for m in re.findall(r"^- robot_(\d+) \(R", text, re.MULTILINE)))
+    if not frontiers or not robots:
+        return fault(400, "not a conav planner request")
+    answer: dict[str, str] = {
+        f"robot_{r}": f"frontier_{frontiers[i % len(frontiers)]}" for i, r in enumerate(robots)
+    }
+    answer["reason"] = "each robot takes the next frontier in the list"
+    return reply(json.dumps(answer))
+
+
 class FakeOpenAI:
     """Threaded server on 127.0.0.1 with a random free port; stops cleanly (also mid-delay)."""
 
@@ -59,6 +88,7 @@ class FakeOpenAI:
         self._queue: deque[Item] = deque()
         self.default: Item = fault(500, "script exhausted")
         self.rejects_json_mode = False
+        self.responder: Callable[[dict[str, Any]], Item] | None = None
         self.requests: list[dict[str, Any]] = []
         self.headers: list[dict[str, str]] = []
         self._lock = threading.Lock()
@@ -78,6 +108,7 @@ class FakeOpenAI:
             self.requests.clear()
             self.headers.clear()
             self.rejects_json_mode = False
+            self.responder = None
 
     @property
     def remaining(self) -> int:
@@ -116,8 +147,12 @@ class FakeOpenAI:
                     owner.headers.append({k.lower(): v for k, v in self.headers.items()})
                     if owner.rejects_json_mode and "response_format" in body:
                         item = Item("reject_json")
+                    elif owner._queue:
+                        item = owner._queue.popleft()
+                    elif owner.responder is not None:
+                        item = owner.responder(body)
                     else:
-                        item = owner._queue.popleft() if owner._queue else owner.default
+                        item = owner.default
                     owner._counter += 1
                     n = owner._counter
                 self._answer(item, body, n)

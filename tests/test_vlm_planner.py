@@ -432,6 +432,10 @@ def test_missing_key_for_hosted_api(tmp_path: Path, monkeypatch: pytest.MonkeyPa
     monkeypatch.delenv("OPENAI_BASE_URL", raising=False)
     cfg = TeamConfig()
     cfg.vlm.api_key_env = "CONAV_NO_SUCH_KEY"
+    with pytest.raises(InputError, match="CONAV_NO_SUCH_KEY"):
+        VlmPlanner(cfg)  # fails at once, not at the first decision
+    # replaying a cache needs no key until an entry is missing
+    cfg.vlm.cache_dir, cfg.vlm.cache_mode = str(tmp_path / "empty"), "readwrite"
     planner = new_planner(cfg)
     with pytest.raises(InputError, match="CONAV_NO_SUCH_KEY"):
         planner.assign(make_context(2, 3))

@@ -266,3 +266,26 @@ def test_compass() -> None:
         "south",
         "north-east",
     ]
+
+
+def test_robots_at_one_spot_are_drawn_apart() -> None:
+    from conav.core.types import Pose
+
+    ctx = make_context(3, 3)
+    apart, canvas = arrays(ctx)
+    radius = max(8, int(round(0.022 * 512)))
+
+    def white_near(img: np.ndarray, x: float, y: float, r: float) -> int:
+        ys, xs = np.nonzero(colour_mask(img, (255, 255, 255)))
+        return int((np.hypot(xs - x, ys - y) <= r).sum())
+
+    px0, py0 = canvas.world_px(ctx.robots[0].pose.x, ctx.robots[0].pose.y)
+    one_disc = white_near(apart[0][2], px0, py0, radius)
+    assert one_disc > 80
+    for robot in ctx.robots:
+        robot.pose = Pose(0.5, 1.5, 0.0)
+    together, canvas = arrays(ctx)
+    px, py = canvas.world_px(0.5, 1.5)
+    assert white_near(together[0][2], px, py, radius) < 1.3 * one_disc
+    # three whole discs around the spot, not one on top of the other
+    assert white_near(together[0][2], px, py, 4 * radius) > 2.6 * one_disc

@@ -96,6 +96,11 @@ class VlmPlanner(GlobalPlanner):
         self.vlm = vlm
         self.max_frontiers = max(1, int(config.planner.max_frontiers))
         key = api_key(vlm)
+        if key is None and vlm.base_url is None and vlm.cache_mode not in ("read", "readwrite"):
+            raise InputError(
+                f"vlm: the environment variable {vlm.api_key_env} is not set; set it to your API key, point "
+                "vlm.base_url (--vlm-base-url) at a local OpenAI-compatible server, or replay a cache"
+            )
         secrets = (key,) if key else ()
         self.cache = ReplyCache(vlm.cache_dir, vlm.cache_mode, secrets)
         self.log = CallLog(vlm.log_path, secrets)

@@ -217,12 +217,44 @@ def _label_box(
     cv2.putText(img, text, (x + pad, y + pad + th), FONT, font_scale, color, thickness, cv2.LINE_AA)
 
 
+def _spread(points: NDArray[np.float64], min_dist: float, iterations: int = 30) -> NDArray[np.float64]:
+    """Push circle centres apart until no two are closer than ``min_dist`` (robots standing together)."""
+    pts = points.astype(np.float64).copy()
+    n = len(pts)
+    for _ in range(iterations):
+        moved = False
+        for i in range(n):
+            for j in range(i + 1, n):
+                d = pts[j] - pts[i]
+                dist = float(np.hypot(*d))
+                if dist >= min_dist:
+                    continue
+                if dist < 1e-6:  # same spot: split along a direction fixed by the pair
+                    ang = math.pi * (i + 2 * j) / 3.0
+                    d, dist = np.array([math.cos(ang), math.sin(ang)]), 1.0
+                push = (min_dist - dist) / 2.0 * d / dist
+                pts[i] -= push
+                pts[j] += push
+                moved = True
+        if not moved:
+            break
+    return pts
+
+
 def _draw_robots(img: NDArray[np.uint8], canvas: _Canvas, robots: Sequence[RobotState]) -> None:
+    """White circles labelled R<id> with a black heading tick; circles of robots standing together are
+    pushed apart and tied to their true position by a thin line."""
+    if not robots:
+        return
     radius = max(8, int(round(0.022 * max(canvas.width, canvas.height))))
     font_scale = radius / 26.0
-    for robot in robots:
-        px, py = canvas.world_px(robot.pose.x, robot.pose.y)
+    true_px = np.array([canvas.world_px(r.pose.x, r.pose.y) for r in robots], dtype=np.float64)
+    shown = _spread(true_px, 2.0 * radius + 2.0)
+    for robot, (tx, ty), (px, py) in zip(robots, true_px, shown, strict=True):
         cx, cy = int(round(px)), int(round(py))
+        if math.hypot(px - tx, py - ty) > 2.0:
+            cv2.line(img, (int(round(tx)), int(round(ty))), (cx, cy), BLACK, 1, cv2.LINE_AA)
+            cv2.circle(img, (int(round(tx)), int(round(ty))), 2, BLACK, -1)
         dx, dy = math.cos(robot.pose.yaw), -math.sin(robot.pose.yaw)
         tip = (int(round(px + dx * radius * 1.9)), int(round(py + dy * radius * 1.9)))
         cv2.line(img, (cx, cy), tip, BLACK, 3, cv2.LINE_AA)
