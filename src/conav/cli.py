@@ -144,7 +144,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else None
     hook, finish = _video_hook(out, episode, cfg, args.video)
     record = run_episode(scene_spec, episode, cfg, on_step=hook)
-    files = finish()
+    files = finish(record)
     if out is not None:
         from conav.eval.results import append_result
 
@@ -162,7 +162,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def _video_hook(out: Path | None, episode: Any, cfg: TeamConfig, enabled: bool) -> tuple[Any, Any]:
     if not enabled:
-        return None, list
+        return None, lambda record=None: []
     from conav.viz.episode_video import EpisodeVideo
 
     out = out or Path("out")
@@ -172,9 +172,10 @@ def _video_hook(out: Path | None, episode: Any, cfg: TeamConfig, enabled: bool) 
 
 def _print_record(r: dict[str, Any]) -> None:
     outcome = "SUCCESS" if r["success"] else f"failure ({r['failure']})"
+    dtg = "n/a" if r.get("dtg") is None else f"{r['dtg']:.2f} m"
     print(
         f"{r['scene']} episode {r['episode_id']}: find {r['category']} with {r['robots']} robot(s), "
-        f"planner {r['planner']}: {outcome} in {r['steps']} steps, SPL {r['spl']:.3f}, DTG {r['dtg']:.2f} m, "
+        f"planner {r['planner']}: {outcome} in {r['steps']} steps, SPL {r['spl']:.3f}, DTG {dtg}, "
         f"{r['wall_s']:.1f} s"
     )
     for f in r.get("files", []):
@@ -242,7 +243,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     )
     hook, finish = _video_hook(out, episode, cfg, True)
     record = run_episode(scene_spec, episode, cfg, on_step=hook)
-    files = finish()
+    files = finish(record)
     results = out / "results.jsonl"
     if results.exists():
         results.unlink()

@@ -111,7 +111,9 @@ class TeamAgent:
         cfg = self.config
         self.rng = rng
         self.target_category = target_category
-        self.team_map = TeamMap(self.geometry, cfg.map, num_robots, floor_z=self.floor_z)
+        self.team_map = TeamMap(
+            self.geometry, cfg.map, num_robots, floor_z=self.floor_z, footprint_radius=cfg.robot.radius
+        )
         self.policies = [FmmLocalPolicy(cfg.local, cfg.robot) for _ in range(num_robots)]
         for p in self.policies:
             p.reset()

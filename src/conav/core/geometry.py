@@ -7,6 +7,7 @@ rows (``np.flipud``) at drawing time only; every array in conav is indexed in th
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -33,17 +34,21 @@ def camera_position(pose: Pose, camera_height: float, floor_z: float = 0.0) -> N
     return np.array([pose.x, pose.y, floor_z + camera_height])
 
 
+@functools.lru_cache(maxsize=16)
 def pixel_rays(intrinsics: CameraIntrinsics, stride: int = 1) -> NDArray[np.float64]:
     """Unit-z ray directions in the optical frame for every pixel (row-major), shape (H*W, 3).
 
-    Each ray has z = 1, so ``depth * ray`` is the camera-frame point for z-depth ``depth``.
+    Each ray has z = 1, so ``depth * ray`` is the camera-frame point for z-depth ``depth``. The array
+    is cached per (intrinsics, stride) and read-only.
     """
     us = np.arange(0, intrinsics.width, stride, dtype=np.float64)
     vs = np.arange(0, intrinsics.height, stride, dtype=np.float64)
     uu, vv = np.meshgrid(us, vs)
     x = (uu - intrinsics.cx) / intrinsics.fx
     y = (vv - intrinsics.cy) / intrinsics.fy
-    return np.stack([x.ravel(), y.ravel(), np.ones(x.size)], axis=1)
+    rays = np.stack([x.ravel(), y.ravel(), np.ones(x.size)], axis=1)
+    rays.flags.writeable = False
+    return rays
 
 
 def backproject_depth(

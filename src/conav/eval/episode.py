@@ -114,6 +114,7 @@ def _score(
     start = np.asarray(episode.start_position[:2], dtype=np.float64)
     d0 = navgrid.distance_to_set(start, targets)
     finals = [navgrid.distance_to_set(np.array([p.x, p.y]), targets) for p in sim.true_poses]
+    euclid = [float(np.min(np.hypot(targets[:, 0] - p.x, targets[:, 1] - p.y))) for p in sim.true_poses]
     stop_robot = sim.stop_robot
     stop_distance = finals[stop_robot] if stop_robot is not None else math.inf
     path_lengths = sim.path_lengths()
@@ -124,6 +125,7 @@ def _score(
         final_distances=finals,
         initial_distance=d0,
         path_lengths=path_lengths,
+        final_euclidean=euclid,
     )
     info = agent.episode_info()
     failure = classify_failure(
@@ -150,7 +152,6 @@ def _score(
         "path_lengths": [round(p, 4) for p in path_lengths],
         "stop_robot": stop_robot,
         "failure": failure,
-        "geodesic_start": _finite(d0),
         **info,
         "wall_s": round(wall_s, 3),
         "ms_map_update": _median_ms(t.map_update),
@@ -166,10 +167,6 @@ def _score(
 
 def _median_ms(values: list[float]) -> float:
     return round(float(np.median(values)) * 1000.0, 3) if values else 0.0
-
-
-def _finite(x: float) -> float | None:
-    return None if not math.isfinite(x) else round(x, 4)
 
 
 def video_path(out_dir: Path, episode: Episode, suffix: str = ".mp4") -> Path:

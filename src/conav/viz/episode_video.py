@@ -56,8 +56,8 @@ class EpisodeVideo:
         self.recorder.add_frame(img, [o.rgb for o in observations])
         self._last = (snap, sim)
 
-    def finish(self) -> list[Path]:
-        """Close the video and write a summary image; returns the files written."""
+    def finish(self, record: dict[str, Any] | None = None) -> list[Path]:
+        """Close the video and write a summary image (with the episode's metrics); returns the files."""
         files = []
         if self.recorder.frame_count:
             files.append(self.recorder.save())
