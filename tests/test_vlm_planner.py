@@ -469,3 +469,81 @@ def test_registered_as_vlm(server: FakeOpenAI, tmp_path: Path) -> None:
     planner = make_planner(cfg)
     assert isinstance(planner, VlmPlanner)
     planner.close()
+
+
+# --------------------------------------------------------------------------- client and cache units
+def test_backoff_is_exponential_with_seeded_jitter(server: FakeOpenAI, tmp_path: Path) -> None:
+    from conav.planning.vlm.client import ChatClient
+
+    cfg = make_config(server, tmp_path, max_attempts=4, backoff_s=0.01)
+    runs = []
+    for _ in range(2):
+        server.clear()
+        server.script(fault(500), fault(502), fault(429), reply("{}"))
+        slept: list[float] = []
+        client = ChatClient(cfg.vlm, np.random.default_rng(7), sleep=slept.append)
+        result = client.complete([{"role": "user", "content": "hi"}])
+        client.close()
+        assert result.attempts == 4 and result.content == "{}"
+        runs.append(slept)
+    assert runs[0] == runs[1]  # same seed, same delays
+    d = runs[0]
+    assert len(d) == 3
+    for k, delay_s in enumerate(d):
+        assert 0.5 * 0.01 * 2**k <= delay_s <= 1.5 * 0.01 * 2**k
+
+
+def test_non_retryable_errors_fail_at_once(server: FakeOpenAI, tmp_path: Path) -> None:
+    from conav.planning.vlm.client import ChatClient, VlmCallError
+
+    server.script(fault(401, "invalid api key"))
+    client = ChatClient(make_config(server, tmp_path).vlm, np.random.default_rng(0), sleep=lambda s: None)
+    with pytest.raises(VlmCallError) as err:
+        client.complete([{"role": "user", "content": "hi"}])
+    client.close()
+    assert err.value.kind == "http" and not err.value.retryable and err.value.attempts == 1
+    assert len(server.requests) == 1
+    # through the planner: a fallback, and the failure is not cached (a fixed key must be tried again)
+    server.clear()
+    server.script(fault(401, "invalid api key"), fault(401, "invalid api key"))
+    cache = tmp_path / "cache401"
+    planner = new_planner(make_config(server, tmp_path, cache_dir=str(cache), cache_mode="readwrite"))
+    out = planner.assign(make_context(2, 3))
+    planner.close()
+    assert out.info["source"] == "fallback" and "HTTP 401" in out.info["fallback_reason"]
+    assert not any(p.suffix == ".json" for p in cache.rglob("*"))
+
+
+def test_cache_modes(tmp_path: Path) -> None:
+    from conav.planning.vlm.cache import ReplyCache, request_key
+
+    msgs = [
+        {
+            "role": "user",
+            "content": [{"type": "image_url", "image_url": {"url": "data:image/png;base64,AAAA"}}],
+        }
+    ]
+    key = request_key("m", msgs, 0.1, 400)
+    assert len(key) == 64 and key == request_key("m", msgs, 0.1, 400)
+    other = [
+        {
+            "role": "user",
+            "content": [{"type": "image_url", "image_url": {"url": "data:image/png;base64,AAAB"}}],
+        }
+    ]
+    assert request_key("m", other, 0.1, 400) != key  # image bytes are part of the key
+    assert request_key("m2", msgs, 0.1, 400) != key and request_key("m", msgs, 0.2, 400) != key
+    assert request_key("m", msgs, 0.1, 300) != key
+    d = str(tmp_path / "c")
+    ReplyCache(d, "write").put(key, {"ok": True, "content": "x"})
+    assert ReplyCache(d, "write").get(key) is None  # write-only never reads
+    assert ReplyCache(d, "read").get(key) == {"key": key, "ok": True, "content": "x"}
+    ReplyCache(d, "read").put(request_key("z", msgs, 0.1, 1), {"ok": True})  # read-only never writes
+    assert ReplyCache(d, "readwrite").get(request_key("z", msgs, 0.1, 1)) is None
+    assert ReplyCache(d, "off").get(key) is None
+    files = [p.name for p in Path(d).rglob("*") if p.is_file()]
+    assert files == [f"{key}.json"]  # no temporary files left behind
+    (Path(d) / key[:2] / f"{key}.json").write_text("{broken")
+    assert ReplyCache(d, "readwrite").get(key) is None  # a damaged entry is a miss
+    with pytest.raises(InputError, match="does not exist"):
+        ReplyCache(str(tmp_path / "nope"), "read")
