@@ -88,6 +88,9 @@ class FakeOpenAI:
         self._queue: deque[Item] = deque()
         self.default: Item = fault(500, "script exhausted")
         self.rejects_json_mode = False
+        #: answer 400 to requests with "max_tokens" / "temperature", as newer OpenAI models do
+        self.rejects_max_tokens = False
+        self.rejects_temperature = False
         self.responder: Callable[[dict[str, Any]], Item] | None = None
         self.requests: list[dict[str, Any]] = []
         self.headers: list[dict[str, str]] = []
@@ -108,6 +111,8 @@ class FakeOpenAI:
             self.requests.clear()
             self.headers.clear()
             self.rejects_json_mode = False
+            self.rejects_max_tokens = False
+            self.rejects_temperature = False
             self.responder = None
 
     @property
@@ -147,6 +152,16 @@ class FakeOpenAI:
                     owner.headers.append({k.lower(): v for k, v in self.headers.items()})
                     if owner.rejects_json_mode and "response_format" in body:
                         item = Item("reject_json")
+                    elif owner.rejects_max_tokens and "max_tokens" in body:
+                        item = fault(
+                            400,
+                            "Unsupported parameter: 'max_tokens' is not supported with this model. "
+                            "Use 'max_completion_tokens' instead.",
+                        )
+                    elif owner.rejects_temperature and "temperature" in body:
+                        item = fault(
+                            400, "Unsupported value: 'temperature' does not support 0.1 with this model."
+                        )
                     elif owner._queue:
                         item = owner._queue.popleft()
                     elif owner.responder is not None:

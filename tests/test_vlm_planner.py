@@ -266,6 +266,19 @@ def test_json_mode_dropped_when_rejected(server: FakeOpenAI, tmp_path: Path) -> 
     assert [("response_format" in r) for r in server.requests] == [True, False, False]
 
 
+def test_newer_model_parameters(server: FakeOpenAI, tmp_path: Path) -> None:
+    server.rejects_max_tokens = True
+    server.rejects_temperature = True
+    server.script(reply(answer([0, 1])))
+    planner = new_planner(make_config(server, tmp_path))
+    out = planner.assign(make_context(2, 3))
+    planner.close()
+    assert out.info["source"] == "vlm"
+    last = server.requests[-1]
+    assert "max_tokens" not in last and last["max_completion_tokens"] == 400 and "temperature" not in last
+    assert len(server.requests) == 3
+
+
 def test_api_key_written_nowhere(server: FakeOpenAI, tmp_path: Path) -> None:
     server.script(reply(f"error: bad key {KEY}"), reply(answer([0, 1])), fault(503), reply(answer([2, 1])))
     server.script(reply(answer([1, 2])))

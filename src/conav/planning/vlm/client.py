@@ -80,12 +80,16 @@ def _classify(exc: Exception) -> tuple[str, bool, float | None]:
     return "other", False, None
 
 
-def _mentions_response_format(exc: Exception) -> bool:
+def _bad_request_text(exc: Exception) -> str | None:
+    """The lower-cased message of a 400/422 answer (a request the server does not accept), else None."""
     import openai
 
     if not isinstance(exc, openai.APIStatusError) or exc.status_code not in (400, 422):
-        return False
-    text = f"{exc.message} {getattr(exc, 'body', '')}".lower()
+        return None
+    return f"{exc.message} {getattr(exc, 'body', '')}".lower()
+
+
+def _mentions_response_format(text: str) -> bool:
     return "response_format" in text or "json_object" in text or "response format" in text
 
 
@@ -114,6 +118,9 @@ class ChatClient:
         self.rng = rng
         self.sleep = sleep
         self.json_mode = config.json_mode
+        #: the token limit's parameter name: newer OpenAI models accept only "max_completion_tokens"
+        self.max_tokens_param = "max_tokens"
+        self.send_temperature = True
         self._client = openai.OpenAI(
             base_url=config.base_url,
             api_key=key or NO_KEY,
@@ -132,9 +139,10 @@ class ChatClient:
         kwargs: dict[str, Any] = {
             "model": self.config.model,
             "messages": messages,
-            "temperature": self.config.temperature,
-            "max_tokens": self.config.max_tokens,
+            self.max_tokens_param: self.config.max_tokens,
         }
+        if self.send_temperature:
+            kwargs["temperature"] = self.config.temperature
         if self.json_mode:
             kwargs["response_format"] = {"type": "json_object"}
         return self._client.chat.completions.create(**kwargs)
@@ -148,10 +156,8 @@ class ChatClient:
             try:
                 resp = self._create(messages)
             except Exception as exc:
-                if self.json_mode and _mentions_response_format(exc):
-                    # the server does not know JSON mode: ask again without it (not counted as an attempt)
-                    self.json_mode = False
-                    attempts -= 1
+                if self._adapt(exc):
+                    attempts -= 1  # asked again in a form the server accepts: not counted as an attempt
                     continue
                 kind, retryable, retry_after = _classify(exc)
                 if kind == "other":
@@ -179,6 +185,22 @@ class ChatClient:
         raise VlmCallError(
             f"gave up after {attempts} attempts, last error {last}", last.kind, attempts, True
         ) from None
+
+    def _adapt(self, exc: Exception) -> bool:
+        """Drop what a server rejected (JSON mode; max_tokens or temperature on newer models), once each."""
+        text = _bad_request_text(exc)
+        if text is None:
+            return False
+        if self.json_mode and _mentions_response_format(text):
+            self.json_mode = False
+            return True
+        if self.max_tokens_param == "max_tokens" and "max_completion_tokens" in text:
+            self.max_tokens_param = "max_completion_tokens"
+            return True
+        if self.send_temperature and "temperature" in text:
+            self.send_temperature = False
+            return True
+        return False
 
     def close(self) -> None:
         self._client.close()
