@@ -207,7 +207,7 @@ def test_hungarian_beats_greedy_on_total_score() -> None:
     snap = make_snapshot(open_room(200))
     # robot 0 sits next to frontier 0; robot 1 is far from both. Greedy gives robot 0 frontier 0, then
     # robot 1 frontier 1 far away; the optimum sends robot 0 to frontier 1 (close to it as well).
-    frontiers = [frontier(0, (100, 100), size=20), frontier(1, (100, 120), size=20)]
+    frontiers = [frontier(0, (100, 100), size=20), frontier(1, (100, 125), size=20)]
     robots = [robot_at(0, (100, 110)), robot_at(1, (100, 10))]
     greedy = make_planner(config("cost_utility")).assign(context(snap, frontiers, robots))
     optimal = make_planner(config("hungarian")).assign(context(snap, frontiers, robots))
@@ -398,3 +398,19 @@ def test_field_cache_reuses_until_the_map_changes() -> None:
     b = cache.get(trav, (10, 10), RES)
     assert b is not a and math.isinf(b.value((70, 10)))
     assert (cache.hits, cache.misses) == (1, 2)
+
+
+def test_coarse_field_close_to_fine_and_keeps_walls() -> None:
+    from conav.planning.geodesic import compute_field, inflate
+
+    obstacle = np.zeros((120, 120), bool)
+    obstacle[60, :100] = True  # a thin wall, open at the east end
+    trav = ~inflate(obstacle, 4)
+    fine = compute_field(trav, (20, 20), RES)
+    coarse = compute_field(trav, (20, 20), RES, scale=2)
+    both = np.isfinite(fine.values) & np.isfinite(coarse.values)
+    assert both.sum() > 0.9 * np.isfinite(fine.values).sum()
+    assert np.abs(fine.values[both] - coarse.values[both]).max() < 0.25
+    assert np.isinf(coarse.values[~trav]).all()  # blocked cells stay blocked
+    # the way round the wall is kept (no short cut through it)
+    assert coarse.value((80, 20)) > 8.0

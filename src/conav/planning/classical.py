@@ -18,6 +18,9 @@ Registered names (``PlannerConfig.name``):
   robot reaches it, gets stuck, or the periodic replanning. ``random_explored`` draws from explored free
   space only (``options["random_region"]`` selects "map" or "explored" for ``random``).
 
+Distance fields are marched on a grid ``options["field_scale"]`` (default 2) times coarser than the map:
+four times faster, and distances good to about 10 cm, plenty to rank frontiers.
+
 Fallbacks (reported in ``Assignment.info["fallback"]``, per robot in ``info["robot_fallback"]``):
 with fewer reachable frontiers than robots, the robots left over share their best frontier
 ("shared_frontier"): a frontier is still the only place where something new can be seen. A robot that
@@ -107,8 +110,21 @@ def assign_by_scores(scores: NDArray[np.float64], method: str = "greedy") -> lis
 
 
 # --------------------------------------------------------------------------- geodesic costs
+def field_scale(config: TeamConfig) -> int:
+    """``planner.options["field_scale"]``: planners march their fields on a grid this many times coarser
+    (default 2, i.e. 10 cm at 5 cm cells: four times faster, distances good to about 10 cm)."""
+    value = config.planner.options.get("field_scale", 2)
+    if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= 8:
+        raise InputError(f"planner.options.field_scale: expected an integer 1..8, got {value!r}")
+    return value
+
+
 def robot_fields(
-    ctx: PlanningContext, cache: FieldCache, open_radius: int, include: Sequence[tuple[int, int]] = ()
+    ctx: PlanningContext,
+    cache: FieldCache,
+    open_radius: int,
+    include: Sequence[tuple[int, int]] = (),
+    scale: int = 1,
 ) -> list[DistanceField]:
     """One geodesic distance field per robot, from its cell, over ``ctx.traversible``."""
     snap = ctx.map
@@ -118,7 +134,7 @@ def robot_fields(
         cell = geo.pose_cell(robot.pose)
         trav = open_around(ctx.traversible, snap.obstacle, cell, open_radius)
         box = crop_box(geo.shape, snap.known_bbox, include=[cell, *include])
-        fields.append(cache.get(trav, cell, geo.resolution, box))
+        fields.append(cache.get(trav, cell, geo.resolution, box, scale=scale))
     return fields
 
 
@@ -200,6 +216,7 @@ class FrontierPlanner(GlobalPlanner):
         self.open_radius = radius_cells(config.local.inflation_radius, res)
         self.window = self.open_radius + 1
         self.cache = FieldCache(capacity=max(4, 2 * config.robots))
+        self.scale = field_scale(config)
 
     def reset(self, num_robots: int, rng: np.random.Generator) -> None:
         self.cache.clear()
@@ -210,7 +227,8 @@ class FrontierPlanner(GlobalPlanner):
 
     def assign(self, ctx: PlanningContext) -> Assignment:
         frontiers = list(ctx.frontiers)
-        fields = robot_fields(ctx, self.cache, self.open_radius, [f.target_cell for f in frontiers])
+        targets = [f.target_cell for f in frontiers]
+        fields = robot_fields(ctx, self.cache, self.open_radius, targets, self.scale)
         costs = frontier_costs(fields, frontiers, self.window)
         scores = self.scores(costs, ctx)
         scores = np.where(np.isfinite(costs), scores, -np.inf)
@@ -327,6 +345,7 @@ class RandomPlanner(GlobalPlanner):
         self.open_radius = radius_cells(config.local.inflation_radius, config.map.resolution)
         self.goal_radius = config.local.goal_radius
         self.cache = FieldCache(capacity=max(4, 2 * config.robots))
+        self.scale = field_scale(config)
 
     def reset(self, num_robots: int, rng: np.random.Generator) -> None:
         self.cache.clear()
@@ -363,7 +382,7 @@ class RandomPlanner(GlobalPlanner):
                 goal = _sample_connected(trav, cell, snap, ctx.rng)
             else:
                 box = crop_box(geo.shape, snap.known_bbox, include=[cell])
-                field = self.cache.get(trav, cell, geo.resolution, box)
+                field = self.cache.get(trav, cell, geo.resolution, box, scale=self.scale)
                 goal = sample_explored(snap, field, ctx.rng)
             if goal.kind != "sample":
                 reasons[i] = "nothing_reachable"

@@ -144,6 +144,7 @@ def compute_field(
     box: Box | None = None,
     max_dist: float | None = None,
     clearance: float = 0.0,
+    scale: int = 1,
 ) -> DistanceField:
     """Distance field from one or more source cells ((row, col) or (N, 2)); sources count as traversible.
 
@@ -152,6 +153,10 @@ def compute_field(
     closer than that to a non-traversible cell are slower to cross (down to half speed at the edge), so
     that paths keep away from walls instead of hugging the inflated obstacles; the values are then
     travel costs in metres of open floor, slightly above the geodesic distance near walls.
+
+    ``scale`` > 1 marches on a grid ``scale`` times coarser (a coarse cell is open if any of its cells
+    is), about ``scale²`` times faster, and spreads the values back to the cells (non-traversible ones
+    ``inf``): distances are then good to about ``scale`` cells, enough to rank goals.
     """
     shape = (int(traversible.shape[0]), int(traversible.shape[1]))
     src = np.asarray(sources, dtype=np.int64).reshape(-1, 2)
@@ -164,26 +169,46 @@ def compute_field(
     free = traversible[r0:r1, c0:c1].copy()
     sr, sc = src[:, 0] - r0, src[:, 1] - c0
     free[sr, sc] = True
-    phi = np.ones(free.shape)
-    phi[sr, sc] = 0.0
-    if free.all() and len(src) == free.size:
-        values[:] = 0.0
-        return DistanceField(values, (r0, r1, c0, c1), shape, resolution)
-    kwargs = {} if max_dist is None else {"narrow": float(max_dist)}
-    masked = np.ma.MaskedArray(phi, ~free)
-    if clearance > 0.0:
-        near = cv2.distanceTransform(free.view(np.uint8), cv2.DIST_L2, 3) * resolution
-        speed = 1.0 / (1.0 + np.clip((clearance - near) / clearance, 0.0, 1.0))
-        dist = skfmm.travel_time(masked, speed, dx=resolution, order=1, **kwargs)
+    if scale > 1:
+        h, w = free.shape
+        hp, wp = -(-h // scale) * scale, -(-w // scale) * scale
+        padded = np.zeros((hp, wp), dtype=bool)
+        padded[:h, :w] = free
+        coarse = np.asarray(
+            padded.reshape(hp // scale, scale, wp // scale, scale).any(axis=(1, 3)), dtype=bool
+        )
+        csrc = np.unique(np.stack([sr // scale, sc // scale], axis=1), axis=0)
+        cvals = _march(coarse, csrc, resolution * scale, max_dist, clearance)
+        values = np.repeat(np.repeat(cvals, scale, axis=0), scale, axis=1)[:h, :w]
     else:
-        dist = skfmm.distance(masked, dx=resolution, order=1, **kwargs)
-    if np.ma.isMaskedArray(dist):
-        values = np.asarray(dist.filled(np.inf), dtype=np.float64)
-    else:
-        values = np.asarray(dist, dtype=np.float64)
+        values = _march(free, np.stack([sr, sc], axis=1), resolution, max_dist, clearance)
     values[~free] = np.inf
     values[sr, sc] = 0.0
     return DistanceField(values, (r0, r1, c0, c1), shape, resolution)
+
+
+def _march(
+    free: NDArray[np.bool_], src: NDArray[np.int64], dx: float, max_dist: float | None, clearance: float
+) -> NDArray[np.float64]:
+    """scikit-fmm distance (or clearance-weighted travel time) from ``src`` cells over ``free``."""
+    phi = np.ones(free.shape)
+    phi[src[:, 0], src[:, 1]] = 0.0
+    if free.all() and len(src) == free.size:
+        return np.zeros(free.shape)
+    kwargs = {} if max_dist is None else {"narrow": float(max_dist)}
+    masked = np.ma.MaskedArray(phi, ~free)
+    if clearance > 0.0:
+        near = cv2.distanceTransform(free.view(np.uint8), cv2.DIST_L2, 3) * dx
+        speed = 1.0 / (1.0 + np.clip((clearance - near) / clearance, 0.0, 1.0))
+        dist = skfmm.travel_time(masked, speed, dx=dx, order=1, **kwargs)
+    else:
+        dist = skfmm.distance(masked, dx=dx, order=1, **kwargs)
+    if np.ma.isMaskedArray(dist):
+        out = np.asarray(dist.filled(np.inf), dtype=np.float64)
+    else:
+        out = np.asarray(dist, dtype=np.float64)
+    out[~free] = np.inf
+    return out
 
 
 def distance_from(
@@ -220,6 +245,7 @@ class FieldCache:
         resolution: float,
         box: Box | None = None,
         max_dist: float | None = None,
+        scale: int = 1,
     ) -> DistanceField:
         src = np.asarray(sources, dtype=np.int64).reshape(-1, 2)
         full_box = box if box is not None else (0, traversible.shape[0], 0, traversible.shape[1])
@@ -228,6 +254,7 @@ class FieldCache:
             full_box,
             max_dist,
             resolution,
+            scale,
             traversible.shape,
             grid_digest(traversible, full_box),
         )
@@ -237,7 +264,7 @@ class FieldCache:
             self._items.move_to_end(key)
             return field
         self.misses += 1
-        field = compute_field(traversible, src, resolution, full_box, max_dist)
+        field = compute_field(traversible, src, resolution, full_box, max_dist, scale=scale)
         self._items[key] = field
         if len(self._items) > self.capacity:
             self._items.popitem(last=False)
