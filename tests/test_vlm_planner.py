@@ -390,6 +390,24 @@ def test_priced_tokens(server: FakeOpenAI, tmp_path: Path) -> None:
     assert stats["vlm_cost_usd"] == pytest.approx((2000 * 2.0 + 100 * 8.0) / 1e6)
 
 
+def test_unreachable_frontiers_are_not_offered(server: FakeOpenAI, tmp_path: Path) -> None:
+    ctx = make_context(2, 4)
+    r, c = ctx.frontiers[0].target_cell
+    trav = ctx.traversible.copy()
+    trav[r - 12 : r + 13, c - 12 : c + 13] = False
+    trav[r - 9 : r + 10, c - 9 : c + 10] = True  # the frontier sits in a pocket no robot can enter
+    ctx.traversible = trav
+    server.script(reply(answer([0, 1])), reply(answer([1, 2])))
+    planner = new_planner(make_config(server, tmp_path))
+    out = planner.assign(ctx)
+    planner.close()
+    assert out.info["frontiers"] == [1, 2, 3] and goal_ids(out) == [1, 2]
+    assert out.info["repaired"]  # frontier_0 was not offered
+    urls = [p for p in server.requests[0]["messages"][1]["content"] if p["type"] == "image_url"]
+    assert len(urls) == 3
+    assert "frontier_0" not in user_text(server.requests[0]).split("Candidate frontiers")[1]
+
+
 def test_no_request_without_a_choice(server: FakeOpenAI, tmp_path: Path) -> None:
     cfg = make_config(server, tmp_path, robots=3)
     planner = new_planner(cfg)

@@ -177,10 +177,15 @@ class VlmPlanner(GlobalPlanner):
 
     def _prepare(self, ctx: PlanningContext) -> _Prepared | Assignment:
         """The request for this decision, or an assignment when no request is needed or allowed."""
-        frontiers = select_frontiers(ctx.frontiers, self.max_frontiers) if ctx.frontiers else []
+        # only frontiers some robot can reach are offered (the classical planners never choose others)
+        all_dist = robot_distances(ctx, ctx.frontiers, self.config.local.inflation_radius)
+        reachable = [f for j, f in enumerate(ctx.frontiers) if np.isfinite(all_dist[:, j]).any()]
+        frontiers = select_frontiers(reachable, self.max_frontiers) if reachable else []
         if len(frontiers) <= 1:
             self._bump("vlm_skipped")
-            why = "no frontiers" if not frontiers else "a single frontier: no choice to make"
+            why = (
+                "no reachable frontier" if not frontiers else "a single reachable frontier: no choice to make"
+            )
             return self._classical(ctx, why, failure=False)
         if self.budget_exhausted:
             with self._lock:
@@ -189,8 +194,9 @@ class VlmPlanner(GlobalPlanner):
             return self._classical(
                 ctx, f"budget exhausted ({self.budget_used_usd:.4f} of {self.vlm.budget_usd} USD)", True
             )
-        visual = render_visual_prompt(ctx, self.vlm, self.max_frontiers)
-        distances = robot_distances(ctx, visual.frontiers, self.config.local.inflation_radius)
+        visual = render_visual_prompt(ctx, self.vlm, self.max_frontiers, frontiers)
+        column = {f.id: j for j, f in enumerate(ctx.frontiers)}
+        distances = all_dist[:, [column[f.id] for f in visual.frontiers]]
         messages = build_messages(ctx, visual, distances)
         images = [
             {"label": im.label, "width": im.width, "height": im.height, "bytes": len(im.data)}

@@ -338,9 +338,15 @@ def render_arrays(
     return out, canvas, bar_m
 
 
-def render_visual_prompt(ctx: PlanningContext, config: VlmConfig, max_frontiers: int = 6) -> VisualPrompt:
-    """Render and encode the images of one team decision (frontiers capped to the largest ones)."""
-    frontiers = select_frontiers(ctx.frontiers, max_frontiers)
+def render_visual_prompt(
+    ctx: PlanningContext,
+    config: VlmConfig,
+    max_frontiers: int = 6,
+    candidates: Sequence[Frontier] | None = None,
+) -> VisualPrompt:
+    """Render and encode the images of one team decision: the largest ``max_frontiers`` of ``candidates``
+    (default: all of ``ctx.frontiers``)."""
+    frontiers = select_frontiers(ctx.frontiers if candidates is None else candidates, max_frontiers)
     arrays, canvas, bar_m = render_arrays(ctx, frontiers, config)
     images = []
     for label, fid, img in arrays:
