@@ -209,7 +209,20 @@ def test_stuck_on_no_progress_without_collisions() -> None:
     goal = Goal((5.0, 1.0), kind="frontier")
     # the robot's actions are ignored (it never moves) but nothing reports a collision
     flags = [policy.act(sim.pose, sim.pitch, goal, sim.snapshot(), False, False).stuck for _ in range(8)]
-    assert flags.index(True) == cfg.stuck_steps
+    assert True in flags and flags.index(True) <= cfg.stuck_steps
+
+
+def test_turning_towards_new_goals_is_not_stuck() -> None:
+    sim = PointRobot(wall_with_gap(), Pose(2.0, 1.5, 0.0), pitch=math.radians(-30))
+    policy = FmmLocalPolicy(LocalPolicyConfig(stuck_steps=8), sim.robot)
+    # the goal swaps sides every 3 steps: the robot mostly turns in place, which is not being stuck
+    decisions = []
+    for t in range(18):
+        goal = Goal((5.0, 1.5) if (t // 3) % 2 == 0 else (0.5, 1.5), kind="frontier")
+        d = policy.act(sim.pose, sim.pitch, goal, sim.snapshot(), sim.collided, False)
+        decisions.append(d)
+        sim.step(d.action)
+    assert not any(d.stuck for d in decisions)
 
 
 def test_unreachable_goal_heads_to_nearest_reachable_cell() -> None:

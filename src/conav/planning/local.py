@@ -14,8 +14,9 @@ Per robot and step (``FmmLocalPolicy.act``):
 6. close to a target goal, search the short action sequences (turns + up to 4 forward steps) that end
    within ``stop_radius`` of the stopping point, since 0.25 m steps and 30° turns rarely land there by
    themselves;
-7. detect being stuck (less than 5 cm of motion over ``stuck_steps`` navigation steps, or 3 collisions
-   in a row) and recover: turn 90° towards the freer side (or turn around on a repeat) and drive on.
+7. detect being stuck (no 5 cm of progress over ``stuck_steps / 2`` forward attempts or over
+   ``3 * stuck_steps`` navigation steps, or 3 collisions in a row; turning in place towards a new goal
+   is not being stuck) and recover: turn 90° towards the freer side (or turn around on a repeat) and drive on.
 
 Goals off the map's known area are planned to through its border; goals with no path are replaced by
 the reachable cell nearest to them.
@@ -24,7 +25,6 @@ the reachable cell nearest to them.
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -48,7 +48,7 @@ from conav.planning.geodesic import (
     traversible_grid,
 )
 
-#: less motion than this (m) over ``stuck_steps`` navigation steps means stuck
+#: moving less than this (m) from where the robot last made progress is no progress
 STUCK_MOTION = 0.05
 #: this many collisions in a row means stuck
 STUCK_COLLISIONS = 3
@@ -98,7 +98,9 @@ class FmmLocalPolicy:
     def reset(self) -> None:
         self._plan: _Plan | None = None
         self._step = 0
-        self._history: deque[tuple[float, float]] = deque(maxlen=self.cfg.stuck_steps + 1)
+        self._anchor: tuple[float, float] | None = None
+        self._failed_forwards = 0
+        self._idle_steps = 0
         self._recovery: list[Action] = []
         self._collisions_in_row = 0
         self._stuck_events = 0
@@ -159,11 +161,11 @@ class FmmLocalPolicy:
         geo = snapshot.geometry
         dist_goal = math.hypot(goal.xy[0] - pose.x, goal.xy[1] - pose.y)
         if goal.kind == "hold":
-            self._history.clear()
+            self._reset_progress()
             return LocalDecision(Action.TURN_LEFT, info={"mode": "hold"})
         is_target = goal.kind == "target" and stop_at_goal
         if is_target and dist_goal <= self.cfg.stop_radius:
-            self._history.clear()
+            self._reset_progress()
             return LocalDecision(Action.STOP, reached=True, info={"mode": "stop", "distance": dist_goal})
 
         if traversible is None:
@@ -188,7 +190,7 @@ class FmmLocalPolicy:
         if not is_target:
             reached = self._reached(pose, goal, plan, here, geo)
             if reached:
-                self._history.clear()
+                self._reset_progress()
                 info["mode"] = "reached"
                 return LocalDecision(Action.TURN_LEFT, reached=True, info=info)
 
@@ -339,17 +341,24 @@ class FmmLocalPolicy:
         self, action: Action, pose: Pose, snap: MapSnapshot, info: dict[str, Any]
     ) -> LocalDecision:
         """Record progress, detect being stuck and, if so, start a recovery instead of ``action``."""
-        self._history.append((pose.x, pose.y))
         info["collisions"] = self.counters["collisions"]
-        stuck = self._collisions_in_row >= STUCK_COLLISIONS
-        if not stuck and len(self._history) == self._history.maxlen:
-            pts = np.asarray(self._history)
-            stuck = bool(np.hypot(*(pts - pts[0]).T).max() < STUCK_MOTION)
+        anchor = self._anchor
+        if anchor is None or math.hypot(pose.x - anchor[0], pose.y - anchor[1]) >= STUCK_MOTION:
+            self._anchor = (pose.x, pose.y)
+            self._failed_forwards = self._idle_steps = 0
+        else:
+            self._idle_steps += 1
+            self._failed_forwards += self._last_action == Action.MOVE_FORWARD
+        stuck = (
+            self._collisions_in_row >= STUCK_COLLISIONS
+            or self._failed_forwards >= max(2, self.cfg.stuck_steps // 2)
+            or self._idle_steps >= 3 * self.cfg.stuck_steps
+        )
         if not stuck:
             return LocalDecision(action, info=info)
         self._stuck_events += 1
         self.counters["stuck"] += 1
-        self._history.clear()
+        self._reset_progress()
         self._collisions_in_row = 0
         self._plan = None
         self._recovery = self._recovery_actions(pose, snap)
@@ -358,6 +367,10 @@ class FmmLocalPolicy:
         info["mode"] = "recovery"
         info["stuck_events"] = self._stuck_events
         return LocalDecision(first, stuck=True, info=info)
+
+    def _reset_progress(self) -> None:
+        self._anchor = None
+        self._failed_forwards = self._idle_steps = 0
 
     def _recovery_actions(self, pose: Pose, snap: MapSnapshot) -> list[Action]:
         """Turn 90° to the freer side and drive two steps; every second time, turn around instead."""
