@@ -105,6 +105,9 @@ class VlmPlanner(GlobalPlanner):
         self.cache = ReplyCache(vlm.cache_dir, vlm.cache_mode, secrets)
         self.log = CallLog(vlm.log_path, secrets)
         self.price = price_for(vlm.model, vlm.prices)
+        from conav.planning.classical import field_scale
+
+        self._field_scale = field_scale(config)
         #: list-price cost of all replies used by this planner (all episodes), for the budget cap
         self.budget_used_usd = 0.0
         self._client: ChatClient | None = None
@@ -178,7 +181,7 @@ class VlmPlanner(GlobalPlanner):
     def _prepare(self, ctx: PlanningContext) -> _Prepared | Assignment:
         """The request for this decision, or an assignment when no request is needed or allowed."""
         # only frontiers some robot can reach are offered (the classical planners never choose others)
-        all_dist = robot_distances(ctx, ctx.frontiers, self.config.local.inflation_radius)
+        all_dist = robot_distances(ctx, ctx.frontiers, self.config.local.inflation_radius, self._field_scale)
         reachable = [f for j, f in enumerate(ctx.frontiers) if np.isfinite(all_dist[:, j]).any()]
         frontiers = select_frontiers(reachable, self.max_frontiers) if reachable else []
         if len(frontiers) <= 1:

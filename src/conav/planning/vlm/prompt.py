@@ -63,17 +63,18 @@ def compass(yaw: float) -> str:
 
 
 def robot_distances(
-    ctx: PlanningContext, frontiers: Sequence[Frontier], inflation_radius: float = 0.2
+    ctx: PlanningContext, frontiers: Sequence[Frontier], inflation_radius: float = 0.2, scale: int = 1
 ) -> NDArray[np.float64]:
     """(robots, frontiers) path lengths in metres on ``ctx.traversible`` (as the classical planners measure
-    them); ``inf`` where no path is known."""
+    them, on a grid ``scale`` times coarser); ``inf`` where no path is known."""
     from conav.planning.classical import frontier_costs, robot_fields
     from conav.planning.geodesic import FieldCache, radius_cells
 
     if not frontiers:
         return np.full((len(ctx.robots), 0), np.inf)
     open_radius = radius_cells(inflation_radius, ctx.map.geometry.resolution)
-    fields = robot_fields(ctx, FieldCache(len(ctx.robots)), open_radius, [f.target_cell for f in frontiers])
+    targets = [f.target_cell for f in frontiers]
+    fields = robot_fields(ctx, FieldCache(len(ctx.robots)), open_radius, targets, scale=scale)
     return frontier_costs(fields, frontiers, open_radius + 1)
 
 
