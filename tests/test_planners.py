@@ -14,6 +14,7 @@ from conav.core.interfaces import (
     Assignment,
     Frontier,
     GlobalPlanner,
+    Goal,
     MapSnapshot,
     PlanningContext,
     RobotState,
@@ -278,6 +279,27 @@ def test_stuck_robot_is_not_sent_back_to_its_frontier() -> None:
     robot.goal, robot.stuck = first.goals[0], True
     again = make_planner(config("greedy", 1)).assign(context(snap, frontiers, [robot], events={"stuck"}))
     assert again.goals[0].frontier_id == 1
+
+
+@pytest.mark.parametrize("name", FRONTIER_PLANNERS)
+def test_previous_frontier_is_kept_unless_clearly_worse(name: str) -> None:
+    snap = make_snapshot(open_room(160))
+    frontiers = [frontier(0, (80, 140), size=20), frontier(1, (80, 30), size=20)]  # 3.0 m and 2.5 m
+    robots = [robot_at(0, (80, 80))]
+    fresh = make_planner(config(name, 1)).assign(context(snap, frontiers, robots))
+    assert fresh.goals[0].frontier_id == 1
+    # robot 0 was going to a point 0.3 m from frontier 0's target: it keeps going there
+    previous = Assignment([Goal(((140 + 0.5) * RES, (86 + 0.5) * RES), kind="frontier", frontier_id=9)])
+    kept = make_planner(config(name, 1)).assign(
+        context(snap, frontiers, robots, events={"vanished"}, previous=previous)
+    )
+    assert kept.goals[0].frontier_id == 0
+    cfg = config(name, 1)
+    cfg.planner.options["keep_bonus"] = 0.0
+    unkept = make_planner(cfg).assign(
+        context(snap, frontiers, robots, events={"vanished"}, previous=previous)
+    )
+    assert unkept.goals[0].frontier_id == 1
 
 
 @pytest.mark.parametrize("name", FRONTIER_PLANNERS)

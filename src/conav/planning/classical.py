@@ -21,6 +21,11 @@ Registered names (``PlannerConfig.name``):
 Distance fields are marched on a grid ``options["field_scale"]`` (default 2) times coarser than the map:
 four times faster, and distances good to about 10 cm, plenty to rank frontiers.
 
+A robot's previous frontier (the current frontier nearest its last goal, within 0.75 m) costs
+``options["keep_bonus"]`` metres less (default 1.0), so that goals do not flip back and forth as the
+frontiers change a little with every step; a robot is never re-sent to a frontier it already stands
+at (within ``goal_radius``) or to the one it got stuck on, while it has another.
+
 Fallbacks (reported in ``Assignment.info["fallback"]``, per robot in ``info["robot_fallback"]``):
 with fewer reachable frontiers than robots, the robots left over share their best frontier
 ("shared_frontier"): a frontier is still the only place where something new can be seen. A robot that
@@ -64,6 +69,8 @@ SAMPLE_MIN_TRAVEL = 1.0
 SAMPLE_MIN_SEPARATION = 1.5
 #: a stuck robot is not sent back to a frontier within this distance (m) of the goal it was stuck on
 STUCK_AVOID_RADIUS = 0.5
+#: a frontier whose target lies this close (m) to a robot's previous goal counts as that same goal
+KEEP_RADIUS = 0.75
 
 
 # --------------------------------------------------------------------------- assignment
@@ -217,6 +224,10 @@ class FrontierPlanner(GlobalPlanner):
         self.window = self.open_radius + 1
         self.cache = FieldCache(capacity=max(4, 2 * config.robots))
         self.scale = field_scale(config)
+        bonus = config.planner.options.get("keep_bonus", 1.0)
+        if isinstance(bonus, bool) or not isinstance(bonus, (int, float)) or bonus < 0:
+            raise InputError(f"planner.options.keep_bonus: expected metres >= 0, got {bonus!r}")
+        self.keep_bonus = float(bonus)
 
     def reset(self, num_robots: int, rng: np.random.Generator) -> None:
         self.cache.clear()
@@ -230,7 +241,7 @@ class FrontierPlanner(GlobalPlanner):
         targets = [f.target_cell for f in frontiers]
         fields = robot_fields(ctx, self.cache, self.open_radius, targets, self.scale)
         costs = frontier_costs(fields, frontiers, self.window)
-        scores = self.scores(costs, ctx)
+        scores = self.scores(_keep_bonus(costs, frontiers, ctx, self.keep_bonus), ctx)
         scores = np.where(np.isfinite(costs), scores, -np.inf)
         scores = _avoid_stuck_goals(scores, frontiers, ctx, self.config.local.goal_radius)
         if self.method == "independent":
@@ -269,6 +280,27 @@ class FrontierPlanner(GlobalPlanner):
 
 def _round(v: float) -> float | None:
     return None if not math.isfinite(v) else round(float(v), 3)
+
+
+def _keep_bonus(
+    costs: NDArray[np.float64], frontiers: Sequence[Frontier], ctx: PlanningContext, bonus: float
+) -> NDArray[np.float64]:
+    """Costs with ``bonus`` metres taken off each robot's previous frontier (if it is still there), so
+    that robots do not swap goals back and forth as the frontiers change shape a little every step."""
+    out = costs.copy()
+    prev = ctx.previous
+    if bonus <= 0 or prev is None or not frontiers or "start" in ctx.events:
+        return out
+    t = np.array([f.target_xy for f in frontiers])
+    for i in range(min(len(prev.goals), len(ctx.robots))):
+        goal = prev.goals[i]
+        if goal.kind != "frontier":
+            continue
+        d = np.hypot(t[:, 0] - goal.xy[0], t[:, 1] - goal.xy[1])
+        j = int(np.argmin(d))
+        if d[j] <= KEEP_RADIUS and np.isfinite(out[i, j]):
+            out[i, j] = max(0.0, out[i, j] - bonus)
+    return out
 
 
 def _avoid_stuck_goals(
