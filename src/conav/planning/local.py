@@ -151,12 +151,10 @@ class FmmLocalPolicy:
             return LocalDecision(tilt, info={"mode": "pitch"})
 
         if self._recovery:
-            if collided and self._last_recovery_was_forward:
-                self._recovery.clear()
+            if collided and self._last_action == Action.MOVE_FORWARD:
+                self._recovery.clear()  # the way out is blocked too: plan again with the new bump
             else:
-                action = self._recovery.pop(0)
-                self._last_recovery_was_forward = action == Action.MOVE_FORWARD
-                return LocalDecision(action, info={"mode": "recovery"})
+                return LocalDecision(self._recovery.pop(0), info={"mode": "recovery"})
 
         geo = snapshot.geometry
         dist_goal = math.hypot(goal.xy[0] - pose.x, goal.xy[1] - pose.y)
@@ -221,8 +219,6 @@ class FmmLocalPolicy:
         return self._navigation_step(self._steer(pose, target_xy), pose, snapshot, info)
 
     # ------------------------------------------------------------------ pieces
-    _last_recovery_was_forward = False
-
     def _pitch_action(self, pitch: float) -> Action | None:
         tilt = self.robot.tilt
         err = math.radians(self.cfg.cruise_pitch_deg) - pitch
@@ -363,7 +359,6 @@ class FmmLocalPolicy:
         self._plan = None
         self._recovery = self._recovery_actions(pose, snap)
         first = self._recovery.pop(0)
-        self._last_recovery_was_forward = first == Action.MOVE_FORWARD
         info["mode"] = "recovery"
         info["stuck_events"] = self._stuck_events
         return LocalDecision(first, stuck=True, info=info)
