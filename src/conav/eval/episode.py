@@ -63,8 +63,12 @@ def run_episode(
     episode: Episode,
     config: TeamConfig,
     on_step: StepHook | None = None,
+    budget_used_usd: float = 0.0,
 ) -> dict[str, Any]:
-    """Run ``episode`` with ``config.robots`` robots; return the JSON-safe result record."""
+    """Run ``episode`` with ``config.robots`` robots; return the JSON-safe result record.
+
+    ``budget_used_usd``: VLM money already spent by the surrounding evaluation (for its budget cap).
+    """
     t_start = time.perf_counter()
     assets = scene_assets(scene_spec, config.robot.radius, config.robot.height)
     seed = episode_seed(config.seed, episode.scene_id, episode.episode_id)
@@ -74,6 +78,9 @@ def run_episode(
     if set_categories is not None:
         set_categories({i.id: (i.goal_category or i.category) for i in assets.scene.instances.values()})
     planner = make_planner(config)
+    set_budget_used = getattr(planner, "set_budget_used", None)
+    if set_budget_used is not None and budget_used_usd > 0:
+        set_budget_used(budget_used_usd)
     agent = TeamAgent(
         config, team_map_geometry(config, episode), detector, planner, floor_z=assets.scene.floor_z
     )

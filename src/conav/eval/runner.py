@@ -23,6 +23,8 @@ class EvalTask:
     scene_spec: str
     episode: Episode
     config: TeamConfig
+    #: VLM spending (USD) of the eval so far, counted against ``config.vlm.budget_usd``
+    budget_used_usd: float = 0.0
 
     @property
     def key(self) -> tuple[Any, ...]:
@@ -45,7 +47,7 @@ class EvalTask:
 
 def run_task(task: EvalTask) -> dict[str, Any]:
     """Top-level (picklable) worker function."""
-    return run_episode(task.scene_spec, task.episode, task.config)
+    return run_episode(task.scene_spec, task.episode, task.config, budget_used_usd=task.budget_used_usd)
 
 
 def build_tasks(
