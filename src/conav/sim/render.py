@@ -192,8 +192,7 @@ class EmbreeRenderer(Renderer):
         cam = np.array([pose.x, pose.y, fz + camera_height], dtype=np.float32)
         rot = camera_rotation(pose.yaw, pitch).T.astype(np.float32)
         h, w = intrinsics.height, intrinsics.width
-        rgb = np.empty((h * w, 4), np.uint8)
-        rgb32 = rgb.view(np.uint32).ravel()
+        rgb = np.empty((h * w, 3), np.uint8)
         depth = np.empty(h * w, np.float32)
         instance = np.empty(h * w, np.int32)
         with self._lock:
@@ -210,15 +209,14 @@ class EmbreeRenderer(Renderer):
                 np.copyto(d, t)
                 np.putmask(d, (t < min_depth) | (t > max_depth), np.float32(0.0))
                 np.take(self._instance_lut, prim, out=instance[a:b])
-                np.take(self._color_lut, prim, out=rgb32[a:b])
+                base = np.take(self._color_lut, prim).view(np.uint8).reshape(-1, 4)[:, :3]
                 # brightness falloff with distance, in fixed point (/256)
                 f = t * np.float32(FALLOFF)
                 f += np.float32(1.0)
                 np.divide(np.float32(256.0), f, out=f)
-                px = rgb[a:b]
-                shaded = px * f.astype(np.uint16)[:, None]
+                shaded = base * f.astype(np.uint16)[:, None]
                 shaded >>= 8
-                px[:] = shaded
+                rgb[a:b] = shaded
 
             bands = self._bands(h)
             if self._pool is None or len(bands) == 1:
@@ -227,8 +225,7 @@ class EmbreeRenderer(Renderer):
             else:
                 for fut in [self._pool.submit(band, rows) for rows in bands]:
                     fut.result()
-        rgb3 = np.ascontiguousarray(rgb[:, :3]).reshape(h, w, 3)
-        return RenderResult(rgb3, depth.reshape(h, w), instance.reshape(h, w))
+        return RenderResult(rgb.reshape(h, w, 3), depth.reshape(h, w), instance.reshape(h, w))
 
     # ------------------------------------------------------------------ cast
     def cast(
