@@ -267,3 +267,32 @@ def test_precomputed_traversible_gives_the_same_actions() -> None:
             sim.step(d.action)
         runs.append(actions)
     assert runs[0] == runs[1]
+
+
+def test_squeezes_through_a_gap_narrower_than_the_planning_margin() -> None:
+    # 0.4 m gap: shut by the 0.2 m planning inflation, passable for the 0.18 m robot
+    world = np.zeros((120, 120), bool)
+    world[0, :] = world[-1, :] = world[:, 0] = world[:, -1] = True
+    world[59:61, :] = True
+    world[59:61, 56:64] = False
+    sim = PointRobot(world, Pose(3.0, 1.5, math.pi / 2), pitch=math.radians(-30))
+    decisions = drive(sim, Goal((3.0, 4.5), kind="frontier"), 200)
+    assert decisions[-1].reached
+    assert any(d.info.get("squeezed") for d in decisions)
+    assert not decisions[-1].info["substitute"]
+
+
+def test_hold_looks_around_then_tries_to_get_out() -> None:
+    cfg = LocalPolicyConfig(stuck_steps=4)
+    sim = PointRobot(wall_with_gap(), Pose(1.0, 1.0, 0.0), pitch=math.radians(-30))
+    policy = FmmLocalPolicy(cfg, sim.robot)
+    hold = Goal((1.0, 1.0), kind="hold")
+    decisions = []
+    for _ in range(3 * cfg.stuck_steps + 2):
+        d = policy.act(sim.pose, sim.pitch, hold, sim.snapshot(), sim.collided, False)
+        decisions.append(d)
+        sim.step(d.action)
+    assert all(d.action == Action.TURN_LEFT for d in decisions[: 3 * cfg.stuck_steps])
+    assert any(d.stuck for d in decisions)
+    assert any(d.action == Action.MOVE_FORWARD for d in decisions) or decisions[-1].info["mode"] == "recovery"
+    assert not any(d.action == Action.STOP for d in decisions)

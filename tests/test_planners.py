@@ -436,3 +436,16 @@ def test_coarse_field_close_to_fine_and_keeps_walls() -> None:
     assert np.isinf(coarse.values[~trav]).all()  # blocked cells stay blocked
     # the way round the wall is kept (no short cut through it)
     assert coarse.value((80, 20)) > 8.0
+
+
+def test_boxed_in_robot_is_planned_for_on_a_tighter_margin() -> None:
+    obstacle = open_room()
+    obstacle[49:52, 1:99] = True
+    obstacle[49:52, 46:54] = False  # a 0.4 m gap: shut by the 0.2 m inflation, open to a 0.15 m one
+    snap = make_snapshot(obstacle)
+    out = make_planner(config("greedy", 1)).assign(
+        context(snap, [frontier(0, (80, 50))], [robot_at(0, (20, 50))])
+    )
+    assert out.goals[0].frontier_id == 0
+    assert out.info["fallback"] == "squeezed"
+    assert 2.5 < out.info["costs_m"][0][0] < 3.5

@@ -27,11 +27,17 @@ frontiers change a little with every step; a robot is never re-sent to a frontie
 at (within ``goal_radius``) or to the one it got stuck on, while it has another.
 
 Fallbacks (reported in ``Assignment.info["fallback"]``, per robot in ``info["robot_fallback"]``):
-with fewer reachable frontiers than robots, the robots left over share their best frontier
-("shared_frontier"): a frontier is still the only place where something new can be seen. A robot that
-reaches no frontier at all gets a goal sampled in reachable explored free space, away from the other
-robots and their goals ("sample", ``kind="sample"``). Unreachable frontiers (infinite geodesic distance)
-are never chosen.
+
+- "squeezed": a robot that reaches no frontier on the planning map (boxed in by inflated obstacles,
+  e.g. in a cramped start or after collision marks) is planned for again with obstacles inflated less
+  (``geodesic.squeeze_ladder``: one cell below the robot radius, then one cell), as the local policy
+  squeezes through the same way;
+- "shared_frontier": with fewer reachable frontiers than robots, the robots left over share their best
+  frontier (a frontier is still the only place where something new can be seen);
+- "no_frontiers" / "no_reachable_frontier": a goal sampled (``kind="sample"``) in reachable explored
+  free space, away from the other robots and their goals, and beyond the local goal radius.
+
+Unreachable frontiers (infinite geodesic distance) are never chosen.
 """
 
 from __future__ import annotations
@@ -58,8 +64,10 @@ from conav.planning.geodesic import (
     DistanceField,
     FieldCache,
     crop_box,
+    inflate,
     open_around,
     radius_cells,
+    squeeze_ladder,
 )
 from conav.planning.registry import PLANNERS
 
@@ -69,6 +77,8 @@ SAMPLE_MIN_TRAVEL = 1.0
 SAMPLE_MIN_SEPARATION = 1.5
 #: a stuck robot is not sent back to a frontier within this distance (m) of the goal it was stuck on
 STUCK_AVOID_RADIUS = 0.5
+#: fallback goals are drawn at least this far (m) beyond the local policy's goal radius
+SAMPLE_MARGIN = 0.2
 #: a frontier whose target lies this close (m) to a robot's previous goal counts as that same goal
 KEEP_RADIUS = 0.75
 
@@ -173,13 +183,15 @@ def sample_explored(
     field: DistanceField,
     rng: np.random.Generator,
     away_from: Sequence[tuple[float, float]] = (),
+    min_travel: float = 0.0,
 ) -> Goal:
     """A goal drawn uniformly in reachable explored free space, preferably away from ``away_from`` points.
 
-    Falls back to any reachable cell (unknown included), then to the robot's own cell ("hold").
+    Falls back to any reachable cell (unknown included), then to the robot's own cell ("hold"). Cells
+    closer than ``min_travel`` (m) along the field are never drawn: the robot would be there at once.
     """
     r0, r1, c0, c1 = field.box
-    reach = np.isfinite(field.values)
+    reach = np.isfinite(field.values) & (field.values >= min_travel)
     free = snap.explored[r0:r1, c0:c1] & ~snap.obstacle[r0:r1, c0:c1] & reach
     far = free & (field.values >= SAMPLE_MIN_TRAVEL)
     geo = snap.geometry
@@ -236,11 +248,47 @@ class FrontierPlanner(GlobalPlanner):
         """Higher is better; ``-inf`` where the frontier is unreachable."""
         return -costs
 
+    def _squeezed_fields(self, ctx: PlanningContext, i: int) -> list[DistanceField]:
+        """Robot ``i``'s fields with obstacles inflated less than normal (``squeeze_ladder``)."""
+        snap = ctx.map
+        geo = snap.geometry
+        cell = geo.pose_cell(ctx.robots[i].pose)
+        box = crop_box(geo.shape, snap.known_bbox, include=[cell, *(f.target_cell for f in ctx.frontiers)])
+        out = []
+        local = self.config.local
+        for squeeze in squeeze_ladder(self.config.robot.radius, local.inflation_radius, geo.resolution):
+            trav = open_around(~inflate(snap.obstacle, squeeze), snap.obstacle, cell, self.open_radius)
+            out.append(self.cache.get(trav, cell, geo.resolution, box, scale=self.scale))
+        return out
+
+    def _squeeze(
+        self,
+        ctx: PlanningContext,
+        fields: list[DistanceField],
+        costs: NDArray[np.float64],
+        frontiers: Sequence[Frontier],
+        targets: Sequence[tuple[int, int]],
+    ) -> list[int]:
+        """Robots that reach no frontier try again on a tighter inflation (in place); returns them."""
+        out = []
+        for i in range(len(fields)):
+            if not frontiers or np.isfinite(costs[i]).any():
+                continue
+            for field in self._squeezed_fields(ctx, i):
+                row = frontier_costs([field], frontiers, self.window)[0]
+                if np.isfinite(row).any():
+                    costs[i] = row
+                    fields[i] = field
+                    out.append(i)
+                    break
+        return out
+
     def assign(self, ctx: PlanningContext) -> Assignment:
         frontiers = list(ctx.frontiers)
         targets = [f.target_cell for f in frontiers]
         fields = robot_fields(ctx, self.cache, self.open_radius, targets, self.scale)
         costs = frontier_costs(fields, frontiers, self.window)
+        squeezed = self._squeeze(ctx, fields, costs, frontiers, targets)
         scores = self.scores(_keep_bonus(costs, frontiers, ctx, self.keep_bonus), ctx)
         scores = np.where(np.isfinite(costs), scores, -np.inf)
         scores = _avoid_stuck_goals(scores, frontiers, ctx, self.config.local.goal_radius)
@@ -250,7 +298,7 @@ class FrontierPlanner(GlobalPlanner):
             ]
         else:
             chosen = assign_by_scores(scores, self.method)
-        reasons: dict[int, str] = {}
+        reasons: dict[int, str] = {i: "squeezed" for i in squeezed}
         for i, c in enumerate(chosen):
             if c is None and np.isfinite(scores[i]).any():
                 chosen[i] = int(np.argmax(scores[i]))
@@ -264,8 +312,16 @@ class FrontierPlanner(GlobalPlanner):
             if goal is None:
                 away = [(r.pose.x, r.pose.y) for j, r in enumerate(ctx.robots) if j != i]
                 away += [g.xy for g in goals if g is not None]
-                goals[i] = sample_explored(ctx.map, fields[i], ctx.rng, away)
-                reasons[i] = "no_frontiers" if not frontiers else "no_reachable_frontier"
+                min_travel = self.config.local.goal_radius + SAMPLE_MARGIN
+                goal = sample_explored(ctx.map, fields[i], ctx.rng, away, min_travel)
+                for field in self._squeezed_fields(ctx, i) if goal.kind == "hold" else []:
+                    # boxed in on the map: sample where the robot could squeeze through
+                    goal = sample_explored(ctx.map, field, ctx.rng, away, min_travel)
+                    if goal.kind != "hold":
+                        reasons[i] = "squeezed"
+                        break
+                goals[i] = goal
+                reasons.setdefault(i, "no_frontiers" if not frontiers else "no_reachable_frontier")
         final = [g for g in goals if g is not None]
         info: dict[str, object] = {
             "planner": self.name,

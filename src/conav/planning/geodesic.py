@@ -56,6 +56,15 @@ def traversible_grid(snapshot: MapSnapshot, inflation_radius: float) -> NDArray[
     return ~inflate(snapshot.obstacle, r)
 
 
+def squeeze_ladder(robot_radius: float, inflation_radius: float, resolution: float) -> list[int]:
+    """Tighter obstacle inflations (cells) to try when the normal one leaves no path: one cell below the
+    robot radius, then a single cell. The map is conservative (collision marks, depth noise), so a
+    robot boxed in on it can often still drive out; collisions then tell the truth."""
+    normal = radius_cells(inflation_radius, resolution)
+    ladder = [max(1, radius_cells(robot_radius, resolution) - 1), 1]
+    return sorted({r for r in ladder if r < normal}, reverse=True)
+
+
 def open_around(
     traversible: NDArray[np.bool_],
     obstacle: NDArray[np.bool_],
@@ -156,7 +165,8 @@ def compute_field(
 
     ``scale`` > 1 marches on a grid ``scale`` times coarser (a coarse cell is open if any of its cells
     is), about ``scale²`` times faster, and spreads the values back to the cells (non-traversible ones
-    ``inf``): distances are then good to about ``scale`` cells, enough to rank goals.
+    ``inf``): distances are then good to about ``scale`` cells, enough to rank goals (a blocked band
+    thinner than ``scale`` cells may be bridged).
     """
     shape = (int(traversible.shape[0]), int(traversible.shape[1]))
     src = np.asarray(sources, dtype=np.int64).reshape(-1, 2)

@@ -18,8 +18,10 @@ Per robot and step (``FmmLocalPolicy.act``):
    ``3 * stuck_steps`` navigation steps, or 3 collisions in a row; turning in place towards a new goal
    is not being stuck) and recover: turn 90° towards the freer side (or turn around on a repeat) and drive on.
 
-Goals off the map's known area are planned to through its border; goals with no path are replaced by
-the reachable cell nearest to them.
+Goals off the map's known area are planned to through its border. When the inflated map has no path
+(a cramped start, collision marks), the policy plans again with obstacles inflated less (one cell
+below the robot radius, then one cell: ``squeeze_ladder``); goals with no path even then are replaced
+by the reachable cell nearest to them.
 """
 
 from __future__ import annotations
@@ -45,6 +47,7 @@ from conav.planning.geodesic import (
     inflate,
     open_around,
     radius_cells,
+    squeeze_ladder,
     traversible_grid,
 )
 
@@ -82,6 +85,8 @@ class _Plan:
     source: tuple[int, int]
     substitute: bool
     step: int
+    #: obstacle inflation (cells) of the grid the field was computed on, when tighter than the normal one
+    squeeze: int = 0
 
 
 class FmmLocalPolicy:
@@ -159,30 +164,26 @@ class FmmLocalPolicy:
         geo = snapshot.geometry
         dist_goal = math.hypot(goal.xy[0] - pose.x, goal.xy[1] - pose.y)
         if goal.kind == "hold":
-            self._reset_progress()
-            return LocalDecision(Action.TURN_LEFT, info={"mode": "hold"})
+            # look around; a robot held for long (nothing reachable on the map) tries to get out
+            return self._navigation_step(Action.TURN_LEFT, pose, snapshot, {"mode": "hold"})
         is_target = goal.kind == "target" and stop_at_goal
         if is_target and dist_goal <= self.cfg.stop_radius:
             self._reset_progress()
             return LocalDecision(Action.STOP, reached=True, info={"mode": "stop", "distance": dist_goal})
 
-        if traversible is None:
-            traversible = traversible_grid(snapshot, self.cfg.inflation_radius)
         cell = geo.pose_cell(pose)
-        open_r = radius_cells(self.cfg.inflation_radius, geo.resolution)
-        if self._bumps is not None:
-            traversible = traversible & ~self._bumps
-        trav = open_around(traversible, snapshot.obstacle, cell, open_r)
-
+        trav = self._grid(snapshot, cell, traversible)
         replanned = self._ensure_plan(goal, cell, snapshot, trav, collided)
         plan = self._plan
         assert plan is not None
+        plan_trav = trav if not plan.squeeze else self._grid(snapshot, cell, None, plan.squeeze)
         here = plan.field.value(cell)
         info: dict[str, Any] = {
             "mode": "navigate",
             "replanned": replanned,
             "geodesic": here,
             "substitute": plan.substitute,
+            "squeezed": plan.squeeze > 0,
         }
 
         if not is_target:
@@ -198,13 +199,14 @@ class FmmLocalPolicy:
                 info["mode"] = "approach"
                 return self._navigation_step(approach, pose, snapshot, info)
 
-        path = _descend(plan.field, cell, 2 * max(1, round(self.cfg.lookahead / geo.resolution)))
-        if self._path_blocked(path, trav) and not replanned:
+        n_path = 2 * max(1, round(self.cfg.lookahead / geo.resolution))
+        path = _descend(plan.field, cell, n_path)
+        if self._path_blocked(path, plan_trav) and not replanned:
             self._replan(goal, cell, snapshot, trav)
             info["replanned"] = True
             plan = self._plan
             assert plan is not None
-            path = _descend(plan.field, cell, 2 * max(1, round(self.cfg.lookahead / geo.resolution)))
+            path = _descend(plan.field, cell, n_path)
         if len(path) <= 1 and not math.isfinite(plan.field.value(cell)):
             info["mode"] = "blocked"
             return self._navigation_step(Action.TURN_LEFT, pose, snapshot, info)
@@ -292,6 +294,18 @@ class FmmLocalPolicy:
             fld = compute_field(trav, sources, res, box, clearance=PATH_CLEARANCE)
             self.counters["fields"] += 1
         source, substitute = goal_cell, False
+        for squeeze in squeeze_ladder(self.robot.radius, self.cfg.inflation_radius, res):
+            if math.isfinite(fld.value(cell)):
+                break
+            # no path with the full margin: is there one with less (cramped spots, collision marks)?
+            tight = self._grid(snap, cell, None, squeeze)
+            sources = _goal_sources(goal_cell, tight, squeeze + 2)
+            fld_tight = compute_field(tight, sources, res, box, clearance=PATH_CLEARANCE)
+            self.counters["fields"] += 1
+            if math.isfinite(fld_tight.value(cell)):
+                self.counters["replans"] += 1
+                self._plan = _Plan(fld_tight, key, goal_cell, False, self._step, squeeze)
+                return
         if not math.isfinite(fld.value(cell)):
             # no path: go to the reachable cell nearest the goal instead
             source = _nearest_reachable(trav, cell, goal_cell, res, box)
@@ -300,6 +314,26 @@ class FmmLocalPolicy:
             substitute = True
         self.counters["replans"] += 1
         self._plan = _Plan(fld, key, source, substitute, self._step)
+
+    def _grid(
+        self,
+        snap: MapSnapshot,
+        cell: tuple[int, int],
+        traversible: NDArray[np.bool_] | None,
+        squeeze: int = 0,
+    ) -> NDArray[np.bool_]:
+        """Cells the robot centre may use: the normal traversible grid (or one with obstacles inflated by
+        only ``squeeze`` cells), minus this robot's bumps, opened around the robot's own cell."""
+        res = snap.geometry.resolution
+        if squeeze:
+            base = ~inflate(snap.obstacle, squeeze)
+        elif traversible is not None:
+            base = traversible
+        else:
+            base = traversible_grid(snap, self.cfg.inflation_radius)
+        if self._bumps is not None:
+            base = base & ~self._bumps
+        return open_around(base, snap.obstacle, cell, radius_cells(self.cfg.inflation_radius, res))
 
     def _mark_bump(self, pose: Pose, snap: MapSnapshot) -> None:
         """Rule out robot-centre cells around the contact point just ahead of a failed forward step."""
