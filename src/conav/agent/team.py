@@ -7,6 +7,7 @@ reached its goal, a robot's frontier vanished, a robot is stuck, the target was 
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -178,6 +179,10 @@ class TeamAgent:
             rid = obs.robot_id
             goal = self._goal_for(rid, st.assignment)
             robot.goal = goal
+            at_stop = self._stop_search(obs, goal)
+            if at_stop is not None:
+                actions.append(at_stop)
+                continue
             decision = self.policies[rid].act(
                 obs.pose,
                 obs.camera_pitch,
@@ -189,6 +194,8 @@ class TeamAgent:
             )
             if decision.action == Action.STOP:
                 decision.action = self._confirm_stop(obs)
+            if goal.kind == "sample" and st.approach_robot == rid and decision.reached:
+                st.approach_robot = None  # came closer without finding a stopping cell: explore on
             if decision.reached and goal.kind != "target":
                 self._events.add("reached")
             if decision.stuck:
@@ -264,6 +271,20 @@ class TeamAgent:
             if depth.size >= min_pixels and float(np.median(depth)) <= STOP_VIEW_DISTANCE:
                 return True
         return False
+
+    def _stop_search(self, obs: Observation, goal: Goal) -> Action | None:
+        """At its stopping cell the stopping robot levels its camera (view points are defined for a
+        level camera), then STOPs with the target in view or turns to look for it; None elsewhere."""
+        st = self.state
+        if goal.kind != "target" or st.stop_robot != obs.robot_id:
+            return None
+        if math.hypot(goal.xy[0] - obs.pose.x, goal.xy[1] - obs.pose.y) > self.config.local.stop_radius:
+            return None
+        if obs.camera_pitch < -1e-6:
+            return Action.LOOK_UP
+        if obs.camera_pitch > 1e-6:
+            return Action.LOOK_DOWN
+        return self._confirm_stop(obs)
 
     def _confirm_stop(self, obs: Observation) -> Action:
         """STOP only with the target in view; otherwise turn to look for it, then give the cell up."""

@@ -90,7 +90,9 @@ def choose_stop_goal(
     centre = _centre_cell(target, cells, geo)
     allowed = inflate(obj, OBJECT_TOLERANCE_CELLS)
     starts = np.stack([cr, cc], axis=1)
-    sees = line_of_sight(obstacle, allowed, starts, (centre[0] - r0, centre[1] - c0))
+    # the sight line must cross known free space: unknown cells may hide a wall
+    opaque = obstacle | ~snapshot.explored[r0:r1, c0:c1]
+    sees = line_of_sight(opaque, allowed, starts, (centre[0] - r0, centre[1] - c0))
     cr, cc = cr[sees] + r0, cc[sees] + c0
     if len(cr) == 0:
         return None
