@@ -12,8 +12,8 @@ Per robot and step (``FmmLocalPolicy.act``):
 5. walk down the field from the robot's cell to a local goal about ``lookahead`` ahead and turn towards
    it (beyond ``heading_tolerance_deg``) or move forward;
 6. close to a target goal, search the short action sequences (turns + up to 4 forward steps) that end
-   within ``stop_radius`` of the stopping point, since 0.25 m steps and 30° turns rarely land there by
-   themselves;
+   within ``stop_radius - 0.05`` of the stopping point, since 0.25 m steps and 30° turns rarely land
+   there by themselves (already within ``stop_radius``, it closes in only if that takes <= 4 actions);
 7. detect being stuck (no 5 cm of progress over ``stuck_steps / 2`` forward attempts or over
    ``3 * stuck_steps`` navigation steps, or 3 collisions in a row; turning in place towards a new goal
    is not being stuck) and recover: turn 90° towards the freer side (or turn around on a repeat) and drive on.
@@ -57,8 +57,11 @@ STUCK_MOTION = 0.05
 STUCK_COLLISIONS = 3
 #: at most this many forward steps in the final approach search (12^4 sequences at 30° turns)
 APPROACH_MAX_MOVES = 4
-#: the final approach ends this much inside ``stop_radius`` (m), so that STOP is safely within it
-APPROACH_MARGIN = 0.02
+#: the final approach aims this much inside ``stop_radius`` (m): the stopping cell is only an estimate
+#: of where the object is in view, so landing close to it matters
+APPROACH_MARGIN = 0.05
+#: already within ``stop_radius``, the robot still closes in if that takes at most this many actions
+FINE_APPROACH_MAX_ACTIONS = 4
 #: replans towards the same goal march only this much (m) beyond the robot's previous distance
 NARROW_BAND_SLACK = 2.0
 #: a new goal's field is first marched to this multiple of the straight-line distance (plus the slack)
@@ -168,8 +171,13 @@ class FmmLocalPolicy:
             return self._navigation_step(Action.TURN_LEFT, pose, snapshot, {"mode": "hold"})
         is_target = goal.kind == "target" and stop_at_goal
         if is_target and dist_goal <= self.cfg.stop_radius:
-            self._reset_progress()
-            return LocalDecision(Action.STOP, reached=True, info={"mode": "stop", "distance": dist_goal})
+            closer = None
+            if dist_goal > self.cfg.stop_radius - APPROACH_MARGIN:
+                closer = self._approach(pose, goal.xy, snapshot)
+            if closer is None or closer[1] > FINE_APPROACH_MAX_ACTIONS:
+                self._reset_progress()
+                return LocalDecision(Action.STOP, reached=True, info={"mode": "stop", "distance": dist_goal})
+            return self._navigation_step(closer[0], pose, snapshot, {"mode": "approach"})
 
         cell = geo.pose_cell(pose)
         trav = self._grid(snapshot, cell, traversible)
@@ -197,7 +205,7 @@ class FmmLocalPolicy:
             approach = self._approach(pose, goal.xy, snapshot)
             if approach is not None:
                 info["mode"] = "approach"
-                return self._navigation_step(approach, pose, snapshot, info)
+                return self._navigation_step(approach[0], pose, snapshot, info)
 
         n_path = 2 * max(1, round(self.cfg.lookahead / geo.resolution))
         path = _descend(plan.field, cell, n_path)
@@ -413,8 +421,11 @@ class FmmLocalPolicy:
         turn = Action.TURN_LEFT if left >= right else Action.TURN_RIGHT
         return [turn] * n90 + [Action.MOVE_FORWARD] * 2
 
-    def _approach(self, pose: Pose, goal_xy: tuple[float, float], snap: MapSnapshot) -> Action | None:
-        """First action of the cheapest turn/forward sequence ending within ``stop_radius`` of the goal.
+    def _approach(
+        self, pose: Pose, goal_xy: tuple[float, float], snap: MapSnapshot
+    ) -> tuple[Action, float] | None:
+        """First action and length of the cheapest turn/forward sequence ending within
+        ``stop_radius - APPROACH_MARGIN`` of the goal.
 
         A sequence is up to ``APPROACH_MAX_MOVES`` forward steps, each after turning to one of the
         headings ``yaw + k * turn``; it costs one per action. The search expands one forward step at a
@@ -461,7 +472,8 @@ class FmmLocalPolicy:
         if best is None:
             return None
         k = best[1]
-        return Action.MOVE_FORWARD if k == 0 else (Action.TURN_LEFT if k > 0 else Action.TURN_RIGHT)
+        action = Action.MOVE_FORWARD if k == 0 else (Action.TURN_LEFT if k > 0 else Action.TURN_RIGHT)
+        return action, best[0]
 
 
 # ---------------------------------------------------------------------- helpers
