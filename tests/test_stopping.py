@@ -99,10 +99,25 @@ def test_none_when_the_object_is_walled_in() -> None:
     obstacle = room()
     target = chair(58, 62, 58, 62)
     obstacle[58:62, 58:62] = True
-    obstacle[52:69, 52] = obstacle[52:69, 68] = obstacle[52, 52:69] = obstacle[68, 52:69] = True
+    # walls 0.45 m from the chair (closer ones could be furniture it stands on: see the next test)
+    obstacle[49:72, 49] = obstacle[49:72, 71] = obstacle[49, 49:72] = obstacle[71, 49:72] = True
     snap = make_snapshot(obstacle)
     out = choose_stop_goal(snap, target, [robot_at(0, 1.0, 1.0)], traversible_grid(snap, 0.2), 1.0)
     assert out is None
+
+
+def test_objects_above_other_furniture_are_looked_over() -> None:
+    obstacle = room()
+    tv = chair(100, 102, 50, 70)  # a TV against the north wall ...
+    obstacle[100:102, 50:70] = True
+    obstacle[102:, :] = True
+    obstacle[95:100, 48:72] = True  # ... above a 0.25 m deep stand
+    snap = make_snapshot(obstacle)
+    trav = traversible_grid(snap, 0.2)
+    out = choose_stop_goal(snap, tv, [robot_at(0, 3.0, 2.0)], trav, 1.0)
+    assert out is not None
+    cell = cell_of(snap, out[1].xy)
+    assert cell[0] < 95 and distance_to_object(tv, cell) <= 1.0
 
 
 def test_none_when_no_stop_cell_is_reachable() -> None:

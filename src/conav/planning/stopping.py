@@ -1,11 +1,15 @@
 """Where to stop next to a found target object, and which robot goes there.
 
 A stopping cell must be reachable, within ``max_distance`` of the object's cells, and see the object:
-the straight segment from the cell to the object's centre crosses no obstacle cell other than the
-object's own (grown by a small tolerance, since an object's obstacle footprint is usually a little
-larger than its detected cells). Among those, the planner prefers cells 0.5-0.8 m from the object (close
-enough for the success radius of view points, far enough not to bump into it), in explored space, that
-a robot reaches soonest; that robot is the one sent.
+the straight segment from the cell to the object's centre crosses only explored cells and no obstacle
+cell other than the object's own (grown by a small tolerance, since an object's obstacle footprint is
+usually a little larger than its detected cells). When no cell passes, obstacles within 0.3 m of the
+object are allowed on the segment too: furniture the object stands on or next to (a TV stand, a table
+under a plant) is lower than the camera, which looks over it. The 2D map cannot tell such furniture
+from a wall right behind the object, so this second tier may pick a cell behind a thin wall; the
+robots' travel costs favour the side they came from. Among the cells that pass, the planner prefers
+cells 0.5-0.8 m from the object (close enough for the success radius of view points, far enough not
+to bump into it), in explored space, that a robot reaches soonest; that robot is the one sent.
 """
 
 from __future__ import annotations
@@ -29,6 +33,8 @@ BAND_WEIGHT = 2.0
 UNKNOWN_PENALTY = 0.5
 #: obstacle cells within this many cells of the object's cells count as the object for line of sight
 OBJECT_TOLERANCE_CELLS = 2
+#: when no cell sees the object past other obstacles, obstacles this close (m) to it may be looked over
+SUPPORT_TOLERANCE_M = 0.3
 #: robots may stand in an inflated obstacle margin (after a collision): cells this close are opened
 OPEN_RADIUS_M = 0.2
 
@@ -88,35 +94,38 @@ def choose_stop_goal(
     if len(cr) == 0:
         return None
     centre = _centre_cell(target, cells, geo)
-    allowed = inflate(obj, OBJECT_TOLERANCE_CELLS)
     starts = np.stack([cr, cc], axis=1)
     # the sight line must cross known free space: unknown cells may hide a wall
     opaque = obstacle | ~snapshot.explored[r0:r1, c0:c1]
-    sees = line_of_sight(opaque, allowed, starts, (centre[0] - r0, centre[1] - c0))
-    cr, cc = cr[sees] + r0, cc[sees] + c0
-    if len(cr) == 0:
-        return None
-    d = near[cr - r0, cc - c0]
+    d_all = near[cr, cc]
     lo, hi = PREFERRED_DISTANCE
-    extra = BAND_WEIGHT * (np.maximum(0.0, lo - d) + np.maximum(0.0, d - hi))
-    extra += UNKNOWN_PENALTY * ~snapshot.explored[cr, cc]
-
-    best: tuple[float, int, int] | None = None
+    extra_all = BAND_WEIGHT * (np.maximum(0.0, lo - d_all) + np.maximum(0.0, d_all - hi))
+    extra_all += UNKNOWN_PENALTY * ~snapshot.explored[cr + r0, cc + c0]
     open_r = radius_cells(OPEN_RADIUS_M, res)
+    fields = []
     for robot in robots:
         cell = geo.pose_cell(robot.pose)
         trav = open_around(traversible, snapshot.obstacle, cell, open_r)
         box = crop_box(geo.shape, snapshot.known_bbox, include=[cell, (r0, c0), (r1 - 1, c1 - 1)])
-        field = compute_field(trav, cell, res, box)
-        cost = field.at(cr, cc) + extra
-        i = int(np.argmin(cost))
-        if math.isfinite(cost[i]) and (best is None or cost[i] < best[0]):
-            best = (float(cost[i]), robot.robot_id, i)
-    if best is None:
-        return None
-    _, rid, i = best
-    x, y = geo.cell_to_world(cr[i], cc[i])
-    return rid, Goal((float(x), float(y)), kind="target")
+        fields.append((robot.robot_id, compute_field(trav, cell, res, box)))
+    for tolerance in (OBJECT_TOLERANCE_CELLS, radius_cells(SUPPORT_TOLERANCE_M, res)):
+        # strict first; then obstacles near the object (a stand under a TV, a table under a plant: lower
+        # than the camera) may be looked over
+        sees = line_of_sight(opaque, inflate(obj, tolerance), starts, (centre[0] - r0, centre[1] - c0))
+        if not sees.any():
+            continue
+        sr, sc, extra = cr[sees] + r0, cc[sees] + c0, extra_all[sees]
+        best: tuple[float, int, int] | None = None
+        for rid, field in fields:
+            cost = field.at(sr, sc) + extra
+            i = int(np.argmin(cost))
+            if math.isfinite(cost[i]) and (best is None or cost[i] < best[0]):
+                best = (float(cost[i]), rid, i)
+        if best is not None:
+            _, rid, i = best
+            x, y = geo.cell_to_world(sr[i], sc[i])
+            return rid, Goal((float(x), float(y)), kind="target")
+    return None
 
 
 def _centre_cell(target: TargetObject, cells: NDArray[np.int64], geo: MapGeometry) -> tuple[int, int]:
