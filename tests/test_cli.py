@@ -134,3 +134,50 @@ def test_run_json_contract_and_video(tmp_path: Path) -> None:
     assert videos and videos[0].stat().st_size > 10_000
     lines = (tmp_path / "results.jsonl").read_text().splitlines()
     assert len(lines) == 1 and json.loads(lines[0])["episode_id"] == record["episode_id"]
+
+
+@pytest.mark.slow
+def test_semantic_planner_evaluates_offline_without_a_key(tmp_path: Path) -> None:
+    import os
+
+    env = {k: v for k, v in os.environ.items() if k != "OPENAI_API_KEY"}
+    env.update(
+        {
+            "HF_HUB_OFFLINE": "1",
+            "TRANSFORMERS_OFFLINE": "1",
+            "OMP_NUM_THREADS": "1",
+            "HTTPS_PROXY": "http://127.0.0.1:9",
+            "HTTP_PROXY": "http://127.0.0.1:9",
+        }
+    )
+    out = tmp_path / "r.jsonl"
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "conav.cli",
+            "eval",
+            "--scenes",
+            "procedural:4",
+            "--episodes-per-scene",
+            "1",
+            "--planner",
+            "semantic",
+            "--robots",
+            "2",
+            "--max-steps",
+            "40",
+            "--out",
+            str(out),
+            "--json",
+            "--no-progress",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=900,
+        env=env,
+    )
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(proc.stdout)["summary"]
+    assert summary[0]["planner"] == "semantic" and summary[0]["episodes"] == 1
+    assert json.loads(out.read_text().splitlines()[0])["steps"] > 0

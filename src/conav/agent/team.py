@@ -7,7 +7,6 @@ reached its goal, a robot's frontier vanished, a robot is stuck, the target was 
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -75,6 +74,8 @@ class TeamState:
     #: stopping cells given up because the target was not in view from them
     rejected_stops: list[tuple[float, float]] = field(default_factory=list)
     stop_search_turns: int = 0
+    #: the stopping robot reached its cell (its local policy said STOP) and now confirms the target
+    stop_searching: bool = False
     last_plan_step: int = -(10**9)
     plans: int = 0
     stuck_events: int = 0
@@ -105,6 +106,8 @@ class TeamAgent:
         self._events: set[str] = set()
         self._snapshot: MapSnapshot | None = None
         self._detections: dict[int, list[Detection]] = {}
+        #: (reached, stuck) of each robot's last local decision, reported to the planners
+        self._last_decisions: dict[int, tuple[bool, bool]] = {}
         self._traversible: NDArray[np.bool_] | None = None
 
     # ------------------------------------------------------------------ episode
@@ -123,6 +126,8 @@ class TeamAgent:
         self.state = TeamState()
         self.timings = StepTimings()
         self._events = {"start"}
+        self._last_decisions = {}
+        self._detections = {}
 
     @property
     def snapshot(self) -> MapSnapshot | None:
@@ -193,7 +198,10 @@ class TeamAgent:
                 traversible=traversible,
             )
             if decision.action == Action.STOP:
-                decision.action = self._confirm_stop(obs)
+                # at the stopping cell: from now on the team loop confirms the target before stopping
+                st.stop_searching = True
+                decision.action = self._stop_search(obs, goal) or self._confirm_stop(obs)
+            self._last_decisions[rid] = (decision.reached, decision.stuck)
             if goal.kind == "sample" and st.approach_robot == rid and decision.reached:
                 st.approach_robot = None  # came closer without finding a stopping cell: explore on
             if decision.reached and goal.kind != "target":
@@ -228,7 +236,10 @@ class TeamAgent:
         for obs in observations:
             old = previous.get(obs.robot_id)
             length = 0.0 if old is None else old.path_length + old.pose.distance_to(obs.pose)
-            robots.append(RobotState(obs.robot_id, obs.pose, old.goal if old else None, length))
+            reached, stuck = self._last_decisions.get(obs.robot_id, (False, False))
+            robots.append(
+                RobotState(obs.robot_id, obs.pose, old.goal if old else None, length, reached, stuck)
+            )
         return robots
 
     def _update_target(
@@ -250,6 +261,7 @@ class TeamAgent:
             if choice is not None:
                 if (st.stop_robot, st.stop_goal) != choice:
                     st.stop_search_turns = 0
+                    st.stop_searching = False
                 st.stop_robot, st.stop_goal = choice
                 st.approach_robot = None
             elif st.stop_robot is None:
@@ -276,9 +288,7 @@ class TeamAgent:
         """At its stopping cell the stopping robot levels its camera (view points are defined for a
         level camera), then STOPs with the target in view or turns to look for it; None elsewhere."""
         st = self.state
-        if goal.kind != "target" or st.stop_robot != obs.robot_id:
-            return None
-        if math.hypot(goal.xy[0] - obs.pose.x, goal.xy[1] - obs.pose.y) > self.config.local.stop_radius:
+        if goal.kind != "target" or st.stop_robot != obs.robot_id or not st.stop_searching:
             return None
         if obs.camera_pitch < -1e-6:
             return Action.LOOK_UP
@@ -295,6 +305,7 @@ class TeamAgent:
         if st.stop_search_turns > STOP_SEARCH_TURNS and st.stop_goal is not None:
             st.rejected_stops.append(st.stop_goal.xy)
             st.stop_robot, st.stop_goal, st.stop_search_turns = None, None, 0
+            st.stop_searching = False
             self._events.add("stop_rejected")
             return Action.TURN_LEFT
         target = st.target
