@@ -95,3 +95,51 @@ def test_vlm_run_survives_faults_counts_tokens_and_replays_offline(tmp_path: Pat
     strip = {k: v for k, v in live.items() if k not in TIMING_FIELDS}
     assert {k: v for k, v in replay.items() if k not in TIMING_FIELDS} == strip
     assert replay["vlm_cache_hits"] == live["vlm_calls"]
+
+
+@pytest.mark.slow
+def test_eval_ablations_print_table_two(tmp_path: Path) -> None:
+    out = tmp_path / "r.jsonl"
+    with FakeOpenAI() as server:
+        server.responder = valid_assignment
+        env = {**os.environ, "OMP_NUM_THREADS": "1", "OPENAI_API_KEY": "sk-local"}
+        proc = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "conav.cli",
+                "eval",
+                "--scenes",
+                "procedural:101",
+                "--episodes-per-scene",
+                "1",
+                "--planner",
+                "vlm",
+                "--ablations",
+                "--robots",
+                "2",
+                "--max-steps",
+                "30",
+                "--vlm-base-url",
+                server.base_url,
+                "--out",
+                str(out),
+                "--no-progress",
+            ],
+            capture_output=True,
+            text=True,
+            timeout=900,
+            env=env,
+        )
+    assert proc.returncode == 0, proc.stderr
+    table = proc.stdout[proc.stdout.index("Table II") :]
+    for row in ("Single", "Mini.", "Obs.", "Ours"):
+        assert row in table, table
+    records = [json.loads(line) for line in out.read_text().splitlines()]
+    variants = {(r["robots"], r["vlm_model"], r["vlm_map"]) for r in records}
+    assert variants == {
+        (2, "gpt-4o", "semantic"),
+        (1, "gpt-4o", "semantic"),
+        (2, "gpt-4o-mini", "semantic"),
+        (2, "gpt-4o", "obstacle"),
+    }

@@ -185,7 +185,7 @@ def _print_record(r: dict[str, Any]) -> None:
 # ---------------------------------------------------------------------------------------------- eval
 def cmd_eval(args: argparse.Namespace) -> int:
     from conav.eval.results import read_results
-    from conav.eval.runner import build_tasks, run_eval
+    from conav.eval.runner import build_ablation_tasks, build_tasks, run_eval
     from conav.eval.tables import format_table1, format_table2, summarize
     from conav.sim.datasets import load_episodes
 
@@ -198,7 +198,12 @@ def cmd_eval(args: argparse.Namespace) -> int:
         raise InputError("give --scenes procedural:A-B or --dataset DIR")
     episodes = load_episodes(source, args.episodes_per_scene, seed=args.seed, scenes_dir=args.scenes_dir)
     base = _config_from(args, robot_counts[0], planners[0])
-    tasks = build_tasks(episodes, base, planners, robot_counts)
+    if args.ablations:
+        if planners != ["vlm"]:
+            raise InputError("--ablations runs the VLM planner's Table II: use it with --planner vlm")
+        tasks = build_ablation_tasks(episodes, base, max(robot_counts), args.vlm_mini_model)
+    else:
+        tasks = build_tasks(episodes, base, planners, robot_counts)
     out = Path(args.out)
     for _ in run_eval(
         tasks,
@@ -326,6 +331,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", action="store_true", help="skip episodes already in --out")
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument(
+        "--ablations",
+        action="store_true",
+        help="with --planner vlm: the paper's Table II rows (full, Single, Mini., Obs.)",
+    )
+    p.add_argument("--vlm-mini-model", default="gpt-4o-mini", help="the smaller VLM of the Mini. row")
     _add_team_args(p, multi=True)
     p.set_defaults(func=cmd_eval)
 

@@ -67,6 +67,29 @@ def build_tasks(
     return tasks
 
 
+def build_ablation_tasks(
+    episodes: Iterable[tuple[str, Episode]], base: TeamConfig, robots: int, mini_model: str
+) -> list[EvalTask]:
+    """The paper's Table II rows for the VLM planner: Ours (``robots`` robots, ``base.vlm.model``,
+    semantic top-view map), Single (1 robot), Mini. (``mini_model``), Obs. (obstacle-map prompt)."""
+    variants = [
+        (robots, base.vlm.model, "semantic"),
+        (1, base.vlm.model, "semantic"),
+        (robots, mini_model, "semantic"),
+        (robots, base.vlm.model, "obstacle"),
+    ]
+    pairs = list(episodes)
+    tasks = []
+    for n, model, vmap in dict.fromkeys(variants):
+        cfg = copy.deepcopy(base)
+        cfg.planner.name = "vlm"
+        cfg.robots = n
+        cfg.vlm.model = model
+        cfg.vlm.map_mode = vmap
+        tasks.extend(EvalTask(scene_spec, episode, cfg) for scene_spec, episode in pairs)
+    return tasks
+
+
 def run_eval(
     tasks: list[EvalTask],
     out: Path,
