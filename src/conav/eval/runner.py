@@ -79,7 +79,7 @@ def build_ablation_tasks(
         (robots, base.vlm.model, "obstacle"),
     ]
     pairs = list(episodes)
-    tasks = []
+    tasks: list[EvalTask] = []
     for n, model, vmap in dict.fromkeys(variants):
         cfg = copy.deepcopy(base)
         cfg.planner.name = "vlm"
