@@ -262,11 +262,19 @@ class EmbreeRenderer(Renderer):
             self._pool = None
 
 
-BACKENDS = ("embree",)
+BACKENDS = ("embree", "gl", "auto")
 
 
 def make_renderer(scene: Scene, backend: str = "embree", threads: int = 2) -> Renderer:
-    """Renderer of ``scene`` with the named backend."""
+    """Renderer of ``scene`` with the named backend: ``embree``, ``gl`` (OpenGL rasteriser, see
+    :mod:`conav.sim.render_gl`) or ``auto`` (``gl`` when a headless GL context can be created in this
+    process, else ``embree``)."""
     if backend == "embree":
+        return EmbreeRenderer(scene, threads=threads)
+    if backend in ("gl", "auto"):
+        from conav.sim import render_gl
+
+        if backend == "gl" or render_gl.gl_available():
+            return render_gl.GLRenderer(scene, threads=threads)
         return EmbreeRenderer(scene, threads=threads)
     raise InputError(f"renderer: unknown backend {backend!r} (known: {', '.join(BACKENDS)})")

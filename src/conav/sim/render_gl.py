@@ -1,0 +1,280 @@
+"""Rasterising RGB-D + instance renderer on OpenGL (``moderngl``, headless EGL; Mesa llvmpipe on CPU).
+
+It produces the same frames as :class:`conav.sim.render.EmbreeRenderer` up to triangle-edge ties:
+pixel (u, v) is sampled at its centre, which is the ray through the integer pixel coordinates of
+conav's convention. Depth is the camera-frame z written from a varying into an R32F attachment (not
+the non-linear depth buffer), so it is exact at the pixel centre; instance ids go to an R32I
+attachment; rgb is the per-face shaded colour times the same fixed-point distance falloff as Embree.
+
+The projection maps the optical frame (y down) straight to GL window coordinates, so GL's first
+(bottom) row in memory is image row 0 and no flip is needed on readback. Faces are not culled.
+Generic ray casts (:meth:`GLRenderer.cast`) go to an Embree renderer built on first use.
+"""
+
+from __future__ import annotations
+
+import threading
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from conav.core.errors import InputError
+from conav.core.geometry import camera_rotation
+from conav.core.types import CameraIntrinsics, Pose
+from conav.sim.render import FALLOFF, EmbreeRenderer, Renderer, RenderResult, face_shading
+from conav.sim.scene import Scene
+
+if TYPE_CHECKING:
+    import moderngl
+
+#: clip planes (metres); the valid depth range is applied per fragment, independently of these
+NEAR = 0.02
+FAR = 100.0
+
+_VERTEX = """
+#version 330
+uniform mat4 world_to_cam;
+uniform mat4 proj;
+in vec3 in_pos;
+in int in_inst;
+in uint in_col;
+out float v_z;
+flat out int v_inst;
+flat out uint v_col;
+void main() {
+    vec4 pc = world_to_cam * vec4(in_pos, 1.0);
+    v_z = pc.z;
+    v_inst = in_inst;
+    v_col = in_col;
+    gl_Position = proj * pc;
+}
+"""
+
+_FRAGMENT = """
+#version 330
+uniform float min_depth;
+uniform float max_depth;
+uniform float falloff;
+in float v_z;
+flat in int v_inst;
+flat in uint v_col;
+layout(location = 0) out vec4 out_rgb;
+layout(location = 1) out float out_depth;
+layout(location = 2) out int out_inst;
+void main() {
+    float z = v_z;
+    out_depth = (z < min_depth || z > max_depth) ? 0.0 : z;
+    out_inst = v_inst;
+    // the Embree backend's fixed-point falloff: base * floor(256 / (1 + falloff * z)) >> 8
+    uint f = uint(256.0 / (z * falloff + 1.0));
+    uvec3 base = uvec3(v_col & 255u, (v_col >> 8) & 255u, (v_col >> 16) & 255u);
+    out_rgb = vec4(vec3((base * f) >> 8u) / 255.0, 1.0);
+}
+"""
+
+
+def _import_moderngl() -> Any:
+    try:
+        import moderngl
+    except ImportError as exc:  # pragma: no cover - depends on the installation
+        raise InputError(
+            "renderer backend 'gl' needs the Python package 'moderngl' (pip install moderngl)"
+        ) from exc
+    return moderngl
+
+
+def create_context() -> moderngl.Context:
+    """A headless OpenGL >= 3.3 context (EGL). Raises InputError when none can be created."""
+    mgl = _import_moderngl()
+    try:
+        return mgl.create_standalone_context(backend="egl", require=330)
+    except Exception as exc:
+        raise InputError(f"renderer backend 'gl': cannot create a headless EGL context ({exc})") from exc
+
+
+def projection(intrinsics: CameraIntrinsics, near: float = NEAR, far: float = FAR) -> NDArray[np.float64]:
+    """Optical frame -> clip space such that pixel (u, v) covers window coordinates [u, u+1) x [v, v+1)
+    with its centre (u + 0.5, v + 0.5) on the ray through (u, v) of the pinhole model."""
+    w, h = intrinsics.width, intrinsics.height
+    p = np.zeros((4, 4))
+    p[0, 0] = 2.0 * intrinsics.fx / w
+    p[0, 2] = (2.0 * intrinsics.cx + 1.0) / w - 1.0
+    p[1, 1] = 2.0 * intrinsics.fy / h
+    p[1, 2] = (2.0 * intrinsics.cy + 1.0) / h - 1.0
+    p[2, 2] = (far + near) / (far - near)
+    p[2, 3] = -2.0 * far * near / (far - near)
+    p[3, 2] = 1.0
+    return p
+
+
+class _Target:
+    """Framebuffer of one image size: rgb (RGBA8), z-depth (R32F), instance (R32I), depth buffer."""
+
+    def __init__(self, ctx: moderngl.Context, width: int, height: int) -> None:
+        size = (width, height)
+        self.rbs = [
+            ctx.renderbuffer(size, 4, dtype="f1"),
+            ctx.renderbuffer(size, 1, dtype="f4"),
+            ctx.renderbuffer(size, 1, dtype="i4"),
+        ]
+        self.zbuf = ctx.depth_renderbuffer(size)
+        self.fbo = ctx.framebuffer(color_attachments=self.rbs, depth_attachment=self.zbuf)
+
+    def release(self) -> None:
+        self.fbo.release()
+        for rb in self.rbs:
+            rb.release()
+        self.zbuf.release()
+
+
+class GLRenderer(Renderer):
+    """OpenGL rasteriser with its own headless context; ``threads`` is used by :meth:`cast` only."""
+
+    def __init__(self, scene: Scene, threads: int = 2) -> None:
+        scene.validate(scene.scene_id)
+        if threads < 1:
+            raise InputError(f"renderer: threads must be >= 1, got {threads}")
+        self.scene = scene
+        self.threads = int(threads)
+        self._embree: EmbreeRenderer | None = None
+        self._lock = threading.Lock()
+        self._ctx = create_context()
+        self._targets: dict[tuple[int, int], _Target] = {}
+        with self._ctx:
+            self._prog = self._ctx.program(vertex_shader=_VERTEX, fragment_shader=_FRAGMENT)
+            self._u = {n: self._uniform(n) for n in ("world_to_cam", "proj", "min_depth", "max_depth")}
+            self._uniform("falloff").value = float(np.float32(FALLOFF))
+            self._vbo = self._ctx.buffer(self._vertex_data(scene).tobytes())
+            self._vao = self._ctx.vertex_array(
+                self._prog, [(self._vbo, "3f4 1i4 1u4", "in_pos", "in_inst", "in_col")]
+            )
+
+    def _uniform(self, name: str) -> moderngl.Uniform:
+        u = self._prog[name]
+        if not isinstance(u, _import_moderngl().Uniform):
+            raise RuntimeError(f"GL program: {name!r} is not a uniform")
+        return u
+
+    @staticmethod
+    def _vertex_data(scene: Scene) -> NDArray[np.void]:
+        """De-indexed mesh: three vertices per face, each with the face's instance and packed colour."""
+        n = len(scene.faces)
+        rgb = np.clip(np.rint(face_shading(scene)), 0, 255).astype(np.uint32)
+        packed = rgb[:, 0] | (rgb[:, 1] << 8) | (rgb[:, 2] << 16)
+        dt = np.dtype([("pos", np.float32, 3), ("inst", np.int32), ("col", np.uint32)])
+        data = np.empty((n, 3), dt)
+        data["pos"] = scene.vertices.astype(np.float32)[scene.faces]
+        data["inst"] = scene.face_instance.astype(np.int32)[:, None]
+        data["col"] = packed[:, None]
+        return data.ravel()
+
+    def _target(self, intrinsics: CameraIntrinsics) -> _Target:
+        key = (intrinsics.width, intrinsics.height)
+        target = self._targets.get(key)
+        if target is None:
+            target = _Target(self._ctx, *key)
+            self._targets[key] = target
+        return target
+
+    def render(
+        self,
+        pose: Pose,
+        camera_height: float,
+        pitch: float,
+        intrinsics: CameraIntrinsics,
+        min_depth: float = 0.5,
+        max_depth: float = 5.0,
+        floor_z: float | None = None,
+    ) -> RenderResult:
+        fz = self.scene.floor_z if floor_z is None else floor_z
+        cam = np.array([pose.x, pose.y, fz + camera_height])
+        rot_t = camera_rotation(pose.yaw, pitch).T
+        view = np.eye(4)
+        view[:3, :3] = rot_t
+        view[:3, 3] = -rot_t @ cam
+        # GL uniforms are column-major
+        view_bytes = view.T.astype(np.float32).tobytes()
+        proj_bytes = projection(intrinsics).T.astype(np.float32).tobytes()
+        h, w = intrinsics.height, intrinsics.width
+        rgb = np.empty((h, w, 3), np.uint8)
+        depth = np.empty((h, w), np.float32)
+        instance = np.empty((h, w), np.int32)
+        with self._lock:
+            if self._vao is None:
+                raise InputError("renderer: render() after close()")
+            with self._ctx:
+                self._draw(intrinsics, view_bytes, proj_bytes, min_depth, max_depth, rgb, depth, instance)
+        return RenderResult(rgb, depth, instance)
+
+    def _draw(
+        self,
+        intrinsics: CameraIntrinsics,
+        view_bytes: bytes,
+        proj_bytes: bytes,
+        min_depth: float,
+        max_depth: float,
+        rgb: NDArray[np.uint8],
+        depth: NDArray[np.float32],
+        instance: NDArray[np.int32],
+    ) -> None:
+        """Draw into the framebuffer of ``intrinsics`` and read it back (context current, lock held)."""
+        w, h = intrinsics.width, intrinsics.height
+        target = self._target(intrinsics)
+        fbo = target.fbo
+        fbo.use()
+        fbo.viewport = (0, 0, w, h)
+        fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+        self._ctx.enable_only(self._ctx.DEPTH_TEST)
+        self._u["world_to_cam"].write(view_bytes)
+        self._u["proj"].write(proj_bytes)
+        self._u["min_depth"].value = float(np.float32(min_depth))
+        self._u["max_depth"].value = float(np.float32(max_depth))
+        self._vao.render()
+        fbo.read_into(rgb, components=3, attachment=0, alignment=1, dtype="f1")
+        fbo.read_into(depth, components=1, attachment=1, alignment=1, dtype="f4")
+        fbo.read_into(instance, components=1, attachment=2, alignment=1, dtype="i4")
+
+    def cast(
+        self, origins: NDArray[np.floating], directions: NDArray[np.floating]
+    ) -> tuple[NDArray[np.float32], NDArray[np.int64]]:
+        with self._lock:
+            if self._embree is None:
+                self._embree = EmbreeRenderer(self.scene, threads=self.threads)
+            embree = self._embree
+        return embree.cast(origins, directions)
+
+    def close(self) -> None:
+        with self._lock:
+            if self._embree is not None:
+                self._embree.close()
+                self._embree = None
+            if self._vao is not None:
+                with self._ctx:
+                    for target in self._targets.values():
+                        target.release()
+                    self._targets.clear()
+                    self._vao.release()
+                    self._vbo.release()
+                    self._prog.release()
+                self._vao = None  # type: ignore[assignment]
+                self._ctx.release()
+
+
+_GL_AVAILABLE: bool | None = None
+_PROBE_LOCK = threading.Lock()
+
+
+def gl_available() -> bool:
+    """Whether a headless GL context can be created in this process (probed once, then cached)."""
+    global _GL_AVAILABLE
+    with _PROBE_LOCK:
+        if _GL_AVAILABLE is None:
+            try:
+                ctx = create_context()
+            except InputError:
+                _GL_AVAILABLE = False
+            else:
+                ctx.release()
+                _GL_AVAILABLE = True
+        return _GL_AVAILABLE
