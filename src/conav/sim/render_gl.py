@@ -13,6 +13,7 @@ Generic ray casts (:meth:`GLRenderer.cast`) go to an Embree renderer built on fi
 
 from __future__ import annotations
 
+import contextlib
 import threading
 from typing import TYPE_CHECKING, Any
 
@@ -259,6 +260,12 @@ class GLRenderer(Renderer):
                     self._prog.release()
                 self._vao = None  # type: ignore[assignment]
                 self._ctx.release()
+
+    def __del__(self) -> None:
+        # an unclosed renderer would otherwise keep its context and framebuffers alive
+        if getattr(self, "_vao", None) is not None:
+            with contextlib.suppress(Exception):
+                self.close()
 
 
 _GL_AVAILABLE: bool | None = None
