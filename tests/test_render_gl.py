@@ -18,7 +18,7 @@ from conav.core.types import CameraIntrinsics, Pose  # noqa: E402
 from conav.sim import render_gl  # noqa: E402
 from conav.sim.procedural import generate_house  # noqa: E402
 from conav.sim.render import EmbreeRenderer, RenderResult, make_renderer  # noqa: E402
-from conav.sim.render_gl import GLRenderer  # noqa: E402
+from conav.sim.render_gl import GLRenderer, frustum_visible  # noqa: E402
 from sim_scenes import box_scene  # noqa: E402
 
 if not render_gl.gl_available():
@@ -184,6 +184,46 @@ def test_marker_at_computed_world_point_appears_at_its_pixel(
     assert np.abs(a.depth - b.depth).max() < 1e-3 or agreement(a, b)[1] > 0.9999
 
 
+def test_frustum_test_is_conservative_but_culls() -> None:
+    cam = np.array([0.0, 0.0, 1.0])
+    rot = camera_rotation(0.0, 0.0)  # looking along +x
+    boxes = {
+        "ahead": ((3.0, -0.1, 0.9), (3.2, 0.1, 1.1)),
+        "behind": ((-3.2, -0.1, 0.9), (-3.0, 0.1, 1.1)),
+        "far left": ((1.0, 5.0, 0.9), (1.2, 5.2, 1.1)),
+        "above": ((1.0, -0.1, 4.0), (1.2, 0.1, 4.2)),
+        "around the camera": ((-1.0, -1.0, 0.0), (1.0, 1.0, 2.0)),
+    }
+    lo = np.array([b[0] for b in boxes.values()])
+    hi = np.array([b[1] for b in boxes.values()])
+    vis = dict(zip(boxes, frustum_visible(lo, hi, cam, rot, ODD).tolist(), strict=True))
+    assert vis == {
+        "ahead": True,
+        "behind": False,
+        "far left": False,
+        "above": False,
+        "around the camera": True,
+    }
+
+
+@pytest.mark.parametrize(("u", "v"), [(0, 0), (160, 120), (0, 120), (160, 0)])
+def test_corner_pixels_survive_culling(u: int, v: int) -> None:
+    # a small marker alone in its floor-plan tile, at a corner of the image
+    pose = Pose(0.3, 0.2, 0.4)
+    cam = np.array([pose.x, pose.y, 0.9])
+    # centred half a pixel outside the image, so that the marker only just covers the corner pixel
+    du, dv = (-0.5 if u == 0 else 0.5), (-0.5 if v == 0 else 0.5)
+    ray = np.array([(u + du - ODD.cx) / ODD.fx, (v + dv - ODD.cy) / ODD.fy, 1.0])
+    p = cam + camera_rotation(pose.yaw, 0.0) @ (ray * 1.2)
+    s = 0.01
+    scene = box_scene([(tuple(p - s), tuple(p + s), "marker")], (-6.0, -6.0, 6.0, 6.0))
+    g = GLRenderer(scene)
+    assert len(g._chunk_start) > 1  # the marker and the floor fall into several tiles
+    a = g.render(pose, 0.9, 0.0, ODD)
+    g.close()
+    assert a.instance[v, u] == 1
+
+
 def test_shading_and_falloff_match_embree() -> None:
     scene = box_scene([((2.0, -0.5, 0.0), (3.0, 0.5, 1.5), "box")], (-5.0, -5.0, 5.0, 5.0))
     a, b = both(scene, Pose(0.0, -1.5, math.radians(40.0)), 0.88, math.radians(-20.0), INTR)
@@ -254,6 +294,12 @@ def test_backend_selection(monkeypatch: pytest.MonkeyPatch) -> None:
     auto = make_renderer(scene, backend="auto")
     assert isinstance(auto, GLRenderer)
     auto.close()
+    # large meshes stay on Embree under "auto"
+    monkeypatch.setattr(render_gl, "AUTO_MAX_FACES", len(scene.faces) - 1)
+    large = make_renderer(scene, backend="auto")
+    assert isinstance(large, EmbreeRenderer)
+    large.close()
+    monkeypatch.undo()
     with pytest.raises(InputError):
         GLRenderer(scene, threads=0)
     # without moderngl: "gl" names the package, "auto" falls back to Embree

@@ -268,13 +268,13 @@ BACKENDS = ("embree", "gl", "auto")
 def make_renderer(scene: Scene, backend: str = "embree", threads: int = 2) -> Renderer:
     """Renderer of ``scene`` with the named backend: ``embree``, ``gl`` (OpenGL rasteriser, see
     :mod:`conav.sim.render_gl`) or ``auto`` (``gl`` when a headless GL context can be created in this
-    process, else ``embree``)."""
+    process and the mesh is not too large for it, see ``render_gl.prefer_gl``; else ``embree``)."""
     if backend == "embree":
         return EmbreeRenderer(scene, threads=threads)
     if backend in ("gl", "auto"):
         from conav.sim import render_gl
 
-        if backend == "gl" or render_gl.gl_available():
+        if backend == "gl" or render_gl.prefer_gl(scene):
             return render_gl.GLRenderer(scene, threads=threads)
         return EmbreeRenderer(scene, threads=threads)
     raise InputError(f"renderer: unknown backend {backend!r} (known: {', '.join(BACKENDS)})")

@@ -32,6 +32,12 @@ if TYPE_CHECKING:
 #: clip planes (metres); the valid depth range is applied per fragment, independently of these
 NEAR = 0.02
 FAR = 100.0
+#: ``make_renderer(backend="auto")`` uses GL only up to this many faces: llvmpipe transforms and
+#: sets up triangles on one thread, so per-frame cost grows with the visible faces, while Embree's
+#: grows with the pixels (measured crossover: ~100k faces at 320x240, ~300k at 640x480)
+AUTO_MAX_FACES = 150_000
+#: side (metres) of the floor-plan tiles whose faces are drawn or skipped together (frustum culling)
+CHUNK = 2.0
 
 _VERTEX = """
 #version 330
@@ -109,6 +115,42 @@ def projection(intrinsics: CameraIntrinsics, near: float = NEAR, far: float = FA
     return p
 
 
+def chunk_faces(
+    tri: NDArray[np.float64], size: float = CHUNK
+) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64], NDArray[np.float64]]:
+    """Group faces (F, 3, 3) by the floor-plan tile of their centroid: the face order that makes every
+    tile contiguous, the first face of each tile and the tiles' bounding boxes (lo, hi)."""
+    key = np.floor(tri.mean(axis=1)[:, :2] / size).astype(np.int64)
+    _, tile = np.unique(key, axis=0, return_inverse=True)
+    tile = tile.reshape(-1)
+    order = np.argsort(tile, kind="stable")
+    starts = np.concatenate([[0], np.cumsum(np.bincount(tile))[:-1]]).astype(np.int64)
+    ordered = tri[order]
+    lo = np.minimum.reduceat(ordered.min(axis=1), starts, axis=0)
+    hi = np.maximum.reduceat(ordered.max(axis=1), starts, axis=0)
+    return order.astype(np.int64), starts, lo, hi
+
+
+def frustum_visible(
+    lo: NDArray[np.float64],
+    hi: NDArray[np.float64],
+    cam: NDArray[np.float64],
+    rot: NDArray[np.float64],
+    intrinsics: CameraIntrinsics,
+) -> NDArray[np.bool_]:
+    """Conservative test of boxes (N, 3) against the view frustum of the image (with half a pixel of
+    margin on every side) of a camera at ``cam`` with optical axes ``rot`` (columns)."""
+    k = intrinsics
+    a0, a1 = (-0.5 - k.cx) / k.fx, (k.width - 0.5 - k.cx) / k.fx
+    b0, b1 = (-0.5 - k.cy) / k.fy, (k.height - 0.5 - k.cy) / k.fy
+    # inward normals in the optical frame: x >= a0 z, x <= a1 z, y >= b0 z, y <= b1 z, z >= 0
+    normals = np.array([[1.0, 0.0, -a0], [-1.0, 0.0, a1], [0.0, 1.0, -b0], [0.0, -1.0, b1], [0.0, 0.0, 1.0]])
+    nw = normals @ rot.T
+    corner = np.where(nw[None] > 0, hi[:, None], lo[:, None])  # the box corner farthest inside
+    dist = np.einsum("npk,pk->np", corner - cam, nw)
+    return np.asarray((dist >= -1e-3).all(axis=1))
+
+
 class _Target:
     """Framebuffer of one image size: rgb (RGBA8), z-depth (R32F), instance (R32I), depth buffer."""
 
@@ -146,7 +188,10 @@ class GLRenderer(Renderer):
             self._prog = self._ctx.program(vertex_shader=_VERTEX, fragment_shader=_FRAGMENT)
             self._u = {n: self._uniform(n) for n in ("world_to_cam", "proj", "min_depth", "max_depth")}
             self._uniform("falloff").value = float(np.float32(FALLOFF))
-            self._vbo = self._ctx.buffer(self._vertex_data(scene).tobytes())
+            tri = scene.vertices.astype(np.float64)[scene.faces]
+            order, self._chunk_start, self._chunk_lo, self._chunk_hi = chunk_faces(tri)
+            self._chunk_end = np.append(self._chunk_start[1:], len(order))
+            self._vbo = self._ctx.buffer(self._vertex_data(scene, order).tobytes())
             self._vao = self._ctx.vertex_array(
                 self._prog, [(self._vbo, "3f4 1i4 1u4", "in_pos", "in_inst", "in_col")]
             )
@@ -158,16 +203,17 @@ class GLRenderer(Renderer):
         return u
 
     @staticmethod
-    def _vertex_data(scene: Scene) -> NDArray[np.void]:
-        """De-indexed mesh: three vertices per face, each with the face's instance and packed colour."""
+    def _vertex_data(scene: Scene, order: NDArray[np.int64]) -> NDArray[np.void]:
+        """De-indexed mesh of the faces in ``order``: three vertices per face, each with the face's
+        instance and packed colour."""
         n = len(scene.faces)
         rgb = np.clip(np.rint(face_shading(scene)), 0, 255).astype(np.uint32)
         packed = rgb[:, 0] | (rgb[:, 1] << 8) | (rgb[:, 2] << 16)
         dt = np.dtype([("pos", np.float32, 3), ("inst", np.int32), ("col", np.uint32)])
         data = np.empty((n, 3), dt)
-        data["pos"] = scene.vertices.astype(np.float32)[scene.faces]
-        data["inst"] = scene.face_instance.astype(np.int32)[:, None]
-        data["col"] = packed[:, None]
+        data["pos"] = scene.vertices.astype(np.float32)[scene.faces[order]]
+        data["inst"] = scene.face_instance.astype(np.int32)[order, None]
+        data["col"] = packed[order, None]
         return data.ravel()
 
     def _target(self, intrinsics: CameraIntrinsics) -> _Target:
@@ -190,7 +236,9 @@ class GLRenderer(Renderer):
     ) -> RenderResult:
         fz = self.scene.floor_z if floor_z is None else floor_z
         cam = np.array([pose.x, pose.y, fz + camera_height])
-        rot_t = camera_rotation(pose.yaw, pitch).T
+        rot = camera_rotation(pose.yaw, pitch)
+        rot_t = rot.T
+        ranges = self._draw_ranges(frustum_visible(self._chunk_lo, self._chunk_hi, cam, rot, intrinsics))
         view = np.eye(4)
         view[:3, :3] = rot_t
         view[:3, 3] = -rot_t @ cam
@@ -205,8 +253,22 @@ class GLRenderer(Renderer):
             if self._vao is None:
                 raise InputError("renderer: render() after close()")
             with self._ctx:
-                self._draw(intrinsics, view_bytes, proj_bytes, min_depth, max_depth, rgb, depth, instance)
+                self._draw(
+                    intrinsics, view_bytes, proj_bytes, min_depth, max_depth, ranges, rgb, depth, instance
+                )
         return RenderResult(rgb, depth, instance)
+
+    def _draw_ranges(self, visible: NDArray[np.bool_]) -> list[tuple[int, int]]:
+        """(first vertex, vertex count) of the runs of consecutive visible tiles."""
+        idx = np.flatnonzero(visible)
+        if len(idx) == 0:
+            return []
+        breaks = np.flatnonzero(np.diff(idx) > 1)
+        first = idx[np.concatenate([[0], breaks + 1])]
+        last = idx[np.concatenate([breaks, [len(idx) - 1]])]
+        starts = 3 * self._chunk_start[first]
+        ends = 3 * self._chunk_end[last]
+        return [(int(a), int(b - a)) for a, b in zip(starts, ends, strict=True)]
 
     def _draw(
         self,
@@ -215,6 +277,7 @@ class GLRenderer(Renderer):
         proj_bytes: bytes,
         min_depth: float,
         max_depth: float,
+        ranges: list[tuple[int, int]],
         rgb: NDArray[np.uint8],
         depth: NDArray[np.float32],
         instance: NDArray[np.int32],
@@ -231,7 +294,8 @@ class GLRenderer(Renderer):
         self._u["proj"].write(proj_bytes)
         self._u["min_depth"].value = float(np.float32(min_depth))
         self._u["max_depth"].value = float(np.float32(max_depth))
-        self._vao.render()
+        for first, count in ranges:
+            self._vao.render(vertices=count, first=first)
         fbo.read_into(rgb, components=3, attachment=0, alignment=1, dtype="f1")
         fbo.read_into(depth, components=1, attachment=1, alignment=1, dtype="f4")
         fbo.read_into(instance, components=1, attachment=2, alignment=1, dtype="i4")
@@ -270,6 +334,11 @@ class GLRenderer(Renderer):
 
 _GL_AVAILABLE: bool | None = None
 _PROBE_LOCK = threading.Lock()
+
+
+def prefer_gl(scene: Scene) -> bool:
+    """Whether ``make_renderer(backend="auto")`` should rasterise ``scene`` with GL."""
+    return len(scene.faces) <= AUTO_MAX_FACES and gl_available()
 
 
 def gl_available() -> bool:
