@@ -7,8 +7,9 @@ the non-linear depth buffer), so it is exact at the pixel centre; instance ids g
 attachment; rgb is the per-face shaded colour times the same fixed-point distance falloff as Embree.
 
 The projection maps the optical frame (y down) straight to GL window coordinates, so GL's first
-(bottom) row in memory is image row 0 and no flip is needed on readback. Faces are not culled.
-Generic ray casts (:meth:`GLRenderer.cast`) go to an Embree renderer built on first use.
+(bottom) row in memory is image row 0 and no flip is needed on readback. Faces are two-sided (no
+back-face culling, as the ray caster); only whole floor-plan tiles of faces that lie outside the view
+frustum are skipped. Generic ray casts (:meth:`GLRenderer.cast`) go to an Embree renderer built on first use.
 """
 
 from __future__ import annotations
