@@ -83,8 +83,9 @@ def _run_steps(assets: Any, episode: Any, cfg: TeamConfig, steps: int) -> tuple[
 
 
 def run_bench(quick: bool = False, profile: Path | None = None, threads: int = 2) -> dict[str, Any]:
-    from conav.eval.episode import scene_assets
+    from conav.eval.episode import SceneAssets, scene_assets
     from conav.sim.datasets import load_episodes
+    from conav.sim.render import EmbreeRenderer
 
     os.environ["OMP_NUM_THREADS"] = str(threads)
     os.environ["OPENBLAS_NUM_THREADS"] = str(threads)
@@ -104,7 +105,14 @@ def run_bench(quick: bool = False, profile: Path | None = None, threads: int = 2
         "scene": scene_spec,
         "scene_setup_s": round(setup_s, 3),
     }
+    report["render_backend"] = type(assets.renderer).__name__
     report.update(_bench_render(assets, cfg, start, 11 if quick else 31))
+    if not isinstance(assets.renderer, EmbreeRenderer):
+        # the ray-casting backend, for comparison (it is the fallback where no GL context exists)
+        embree = SceneAssets(assets.scene, EmbreeRenderer(assets.scene, threads), assets.navgrid)
+        ref = _bench_render(embree, cfg, start, 11 if quick else 31)
+        report["render_ms_embree"] = ref["render_ms"]
+        report["render_ms_320_embree"] = ref["render_ms_320"]
 
     steps = 150 if quick else 500
     prof = cProfile.Profile() if profile else None
@@ -154,10 +162,14 @@ def run_bench(quick: bool = False, profile: Path | None = None, threads: int = 2
 
 
 def format_report(report: dict[str, Any]) -> str:
-    lines = [f"conav bench on {report['machine']} ({report['threads']} threads), scene {report['scene']}"]
+    lines = [
+        f"conav bench on {report['machine']} ({report['threads']} threads), scene {report['scene']}, "
+        f"renderer {report.get('render_backend')}"
+    ]
     rows = [
         ("render_ms", "render 640x480 RGB-D + instance", "ms"),
         ("render_ms_320", "render 320x240", "ms"),
+        ("render_ms_embree", "render 640x480, Embree ray casting", "ms"),
         ("perception_ms", "perception (oracle) per frame", "ms"),
         ("map_update_ms", "map update per robot-step", "ms"),
         ("frontiers_ms", "frontier extraction", "ms"),

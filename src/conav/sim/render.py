@@ -265,7 +265,7 @@ class EmbreeRenderer(Renderer):
 BACKENDS = ("embree", "gl", "auto")
 
 
-def make_renderer(scene: Scene, backend: str = "embree", threads: int = 2) -> Renderer:
+def make_renderer(scene: Scene, backend: str = "auto", threads: int = 2) -> Renderer:
     """Renderer of ``scene`` with the named backend: ``embree``, ``gl`` (OpenGL rasteriser, see
     :mod:`conav.sim.render_gl`) or ``auto`` (``gl`` when a headless GL context can be created in this
     process and the mesh is not too large for it, see ``render_gl.prefer_gl``; else ``embree``)."""
