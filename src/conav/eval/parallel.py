@@ -39,9 +39,11 @@ T = TypeVar("T")
 Record = dict[str, Any]
 
 BACKENDS: tuple[str, ...] = ("serial", "process", "ray")
-#: thread-count variables of the numeric libraries, set in worker processes (see ``worker_threads``)
+#: thread-count variables of the numeric libraries (and of Mesa's llvmpipe renderer), set in worker
+#: processes (see ``worker_threads``)
 THREAD_VARS: tuple[str, ...] = (
     "OMP_NUM_THREADS",
+    "LP_NUM_THREADS",
     "OPENBLAS_NUM_THREADS",
     "MKL_NUM_THREADS",
     "NUMEXPR_NUM_THREADS",
