@@ -37,6 +37,8 @@ from conav.planning.stopping import choose_stop_goal
 
 #: a frontier goal counts as vanished when no frontier cell is left within this radius of it (metres)
 FRONTIER_VANISH_RADIUS = 0.5
+#: events that trigger a team decision at once (others wait for PlannerConfig.event_replan_gap)
+URGENT_EVENTS = frozenset({"start", "target_found", "stop_rejected"})
 #: a STOP is confirmed only when the stopping robot's own frame shows the target this close (metres)
 STOP_VIEW_DISTANCE = 1.5
 #: turns a robot at its stopping cell makes looking for the target before the cell is given up
@@ -157,8 +159,14 @@ class TeamAgent:
         self._check_vanished(robots)
 
         t0 = time.perf_counter()
-        periodic = st.step - st.last_plan_step >= cfg.planner.replan_every
-        if self._events or periodic or st.assignment is None:
+        since = st.step - st.last_plan_step
+        periodic = since >= cfg.planner.replan_every
+        # robot events (reached, vanished, stuck) of one step are coalesced: with many robots they would
+        # otherwise trigger a whole-team decision nearly every step
+        eventful = bool(self._events & URGENT_EVENTS) or (
+            bool(self._events) and since >= cfg.planner.event_replan_gap
+        )
+        if eventful or periodic or st.assignment is None:
             events = set(self._events) or {"periodic"}
             ctx = PlanningContext(
                 step=st.step,

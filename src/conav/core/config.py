@@ -99,6 +99,9 @@ class LocalPolicyConfig:
 class PlannerConfig:
     name: str = "cost_utility"
     replan_every: int = 25
+    #: a decision triggered by a robot event (reached / vanished / stuck) waits until this many steps
+    #: have passed since the last one, so events of several robots are decided together
+    event_replan_gap: int = 3
     #: cost-utility trade-off: score = utility(size) - lambda * distance (metres)
     cu_lambda: float = 1.0
     #: cap of frontier count per decision (also the VLM cap)
