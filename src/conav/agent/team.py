@@ -7,6 +7,7 @@ reached its goal, a robot's frontier vanished, a robot is stuck, the target was 
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -78,6 +79,9 @@ class TeamState:
     stop_search_turns: int = 0
     #: the stopping robot reached its cell (its local policy said STOP) and now confirms the target
     stop_searching: bool = False
+    #: step at which the stopping robot and cell were last chosen (they are kept for a replanning
+    #: period: distance estimates through unknown space change as the map grows, and churn costs more)
+    stop_chosen_step: int = -(10**9)
     last_plan_step: int = -(10**9)
     plans: int = 0
     stuck_events: int = 0
@@ -259,13 +263,27 @@ class TeamAgent:
             st.target_seen_step = st.step
         if not confirmed:
             return
-        # the largest-support target; the nearest robot goes to a stopping cell with a view of it
+        # keep the target being approached while it stays confirmed; else the largest-support one
         target = max(confirmed, key=lambda t: (t.points, t.frames))
+        if st.target is not None:
+            cx, cy = st.target.centre_xy
+            same = [t for t in confirmed if math.hypot(t.centre_xy[0] - cx, t.centre_xy[1] - cy) < 0.75]
+            if same:
+                target = max(same, key=lambda t: (t.points, t.frames))
         newly_found = st.target is None
         st.target = target
-        if newly_found or st.step % 5 == 0 or st.stop_robot is None:
+        rechoose = st.step - st.stop_chosen_step >= self.config.planner.replan_every
+        if newly_found or st.stop_robot is None or rechoose or "stuck" in self._events:
+            st.stop_chosen_step = st.step
             candidates = self._without_rejected(traversible)
-            choice = choose_stop_goal(snap, target, robots, candidates, self.config.local.stop_max_distance)
+            # the robot already on its way keeps the job (a new stopping cell for it) unless it has none;
+            # every replanning period the whole team is considered again
+            keep = st.stop_robot is not None and not rechoose
+            pool = [r for r in robots if r.robot_id == st.stop_robot] if keep else robots
+            max_d = self.config.local.stop_max_distance
+            choice = choose_stop_goal(snap, target, pool, candidates, max_d)
+            if choice is None and keep:
+                choice = choose_stop_goal(snap, target, robots, candidates, max_d)
             if choice is not None:
                 if (st.stop_robot, st.stop_goal) != choice:
                     st.stop_search_turns = 0
