@@ -40,7 +40,12 @@ class RenderResult:
 class Renderer(abc.ABC):
     """Renders camera frames of one scene and casts arbitrary rays against it."""
 
-    scene: Scene
+    def __init__(self, scene: Scene, threads: int = 2) -> None:
+        scene.validate(scene.scene_id)
+        if threads < 1:
+            raise InputError(f"renderer: threads must be >= 1, got {threads}")
+        self.scene = scene
+        self.threads = int(threads)
 
     @abc.abstractmethod
     def render(
@@ -133,11 +138,7 @@ class EmbreeRenderer(Renderer):
         from embreex import rtcore_scene
         from embreex.mesh_construction import TriangleMesh
 
-        scene.validate(scene.scene_id)
-        if threads < 1:
-            raise InputError(f"renderer: threads must be >= 1, got {threads}")
-        self.scene = scene
-        self.threads = int(threads)
+        super().__init__(scene, threads)
         vertices, faces, self._prim_face = split_large_faces(scene, MAX_EDGE)
         self._scene = rtcore_scene.EmbreeScene()
         self._mesh = TriangleMesh(self._scene, vertices, faces)

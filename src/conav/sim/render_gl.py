@@ -176,11 +176,7 @@ class GLRenderer(Renderer):
     """OpenGL rasteriser with its own headless context; ``threads`` is used by :meth:`cast` only."""
 
     def __init__(self, scene: Scene, threads: int = 2) -> None:
-        scene.validate(scene.scene_id)
-        if threads < 1:
-            raise InputError(f"renderer: threads must be >= 1, got {threads}")
-        self.scene = scene
-        self.threads = int(threads)
+        super().__init__(scene, threads)
         self._embree: EmbreeRenderer | None = None
         self._lock = threading.Lock()
         self._ctx = create_context()
