@@ -70,6 +70,11 @@ def _add_team_args(p: argparse.ArgumentParser, multi: bool = False) -> None:
     g.add_argument("--vlm-max-attempts", type=int, default=4)
     g.add_argument("--vlm-budget-usd", type=float, default=None, help="stop calling the VLM past this cost")
     g.add_argument("--vlm-log", default=None, metavar="FILE", help="JSONL log of every VLM call")
+    g.add_argument(
+        "--vlm-async",
+        action="store_true",
+        help="do not wait for replies: robots keep their goals until one arrives (real robots)",
+    )
 
 
 def _config_from(args: argparse.Namespace, robots: int, planner: str) -> TeamConfig:
@@ -98,6 +103,7 @@ def _config_from(args: argparse.Namespace, robots: int, planner: str) -> TeamCon
     v.max_attempts = args.vlm_max_attempts
     v.budget_usd = args.vlm_budget_usd
     v.log_path = args.vlm_log
+    v.asynchronous = args.vlm_async
     overrides: dict[str, Any] = {}
     for item in args.set:
         if "=" not in item:
