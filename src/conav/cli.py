@@ -13,7 +13,9 @@ from typing import Any
 from conav.core.config import TeamConfig, apply_overrides
 from conav.core.errors import ConavError, InputError
 
+#: the demo: a hard episode (start 8.9 m from the target) in a fixed house
 DEMO_SCENE = "procedural:3"
+DEMO_EPISODE = 2
 
 
 class _Parser(argparse.ArgumentParser):
@@ -348,7 +350,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("demo", help="a 2-robot search in a procedural house, with a video")
     p.add_argument("--scene", default=DEMO_SCENE)
-    p.add_argument("--episode", type=int, default=0)
+    p.add_argument("--episode", type=int, default=DEMO_EPISODE)
     p.add_argument("--out", default="demo_out")
     _add_team_args(p)
     p.set_defaults(func=cmd_demo, planner=None)
