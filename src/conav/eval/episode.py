@@ -8,7 +8,6 @@ import time
 import zlib
 from collections.abc import Callable
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -174,8 +173,3 @@ def _score(
 
 def _median_ms(values: list[float]) -> float:
     return round(float(np.median(values)) * 1000.0, 3) if values else 0.0
-
-
-def video_path(out_dir: Path, episode: Episode, suffix: str = ".mp4") -> Path:
-    safe = "".join(c if c.isalnum() or c in "-_" else "_" for c in f"{episode.scene_id}_{episode.episode_id}")
-    return out_dir / f"{safe}{suffix}"
