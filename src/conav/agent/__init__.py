@@ -1,1 +1,1 @@
-"""conav.agent."""
+"""The team loop: perception -> team map -> frontiers -> global assignment -> local policy."""

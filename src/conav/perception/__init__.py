@@ -1,1 +1,1 @@
-"""conav.perception."""
+"""Detectors: observations to object detections (the ground-truth oracle, with optional noise)."""

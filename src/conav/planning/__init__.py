@@ -1,1 +1,1 @@
-"""conav.planning."""
+"""Global planners (classical, semantic, VLM), the FMM local policy and stopping at a found target."""

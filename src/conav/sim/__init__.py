@@ -1,1 +1,1 @@
-"""conav.sim."""
+"""The embedded simulator: scenes, renderers, navigability, N-robot stepping, ObjectNav episodes."""

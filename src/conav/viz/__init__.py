@@ -1,1 +1,1 @@
-"""conav.viz."""
+"""Top views, episode videos and summary images."""
