@@ -7,6 +7,11 @@ STAMP := $(VENV)/.installed
 EXTRAS ?= dev,ray,semantic
 # torch for the semantic extra, pinned to the build this project is tested with
 TORCH ?= torch==2.14.1
+ifneq (,$(findstring semantic,$(EXTRAS)))
+INSTALL_TORCH = $(BIN)/python -m pip install -q "$(TORCH)"
+else
+INSTALL_TORCH = true
+endif
 export OMP_NUM_THREADS ?= 2
 export OPENBLAS_NUM_THREADS ?= 2
 
@@ -15,7 +20,7 @@ export OPENBLAS_NUM_THREADS ?= 2
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
-	$(BIN)/python -m pip install -q "$(TORCH)"
+	$(INSTALL_TORCH)
 	$(BIN)/python -m pip install -q -e ".[$(EXTRAS)]"
 	touch $(STAMP)
 
