@@ -129,6 +129,20 @@ def cell_to_world(
     return x, y
 
 
+def fit_span(a: int, b: int, min_len: int, n: int) -> tuple[int, int]:
+    """Widen the index range [a, b) symmetrically to at least ``min_len`` and shift/clip it into [0, n)
+    (crop windows of map images)."""
+    if b - a < min_len:
+        extra = min_len - (b - a)
+        a -= extra // 2
+        b += extra - extra // 2
+    if a < 0:
+        b, a = b - a, 0
+    if b > n:
+        a, b = max(a - (b - n), 0), n
+    return a, b
+
+
 def wrap_angle(a: float) -> float:
     """Wrap an angle to (-pi, pi]."""
     w = math.atan2(math.sin(a), math.cos(a))

@@ -12,7 +12,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from conav.core.geometry import MapGeometry
+from conav.core.geometry import MapGeometry, fit_span
 from conav.core.interfaces import Frontier, Goal, MapSnapshot, TargetObject
 from conav.core.types import Pose
 from conav.viz.draw import (
@@ -71,22 +71,9 @@ def auto_crop(
     r1 = max(b[1] for b in boxes) + margin_cells
     c0 = min(b[2] for b in boxes) - margin_cells
     c1 = max(b[3] for b in boxes) + margin_cells
-    r0, r1 = _grow(r0, r1, min_cells, g.rows)
-    c0, c1 = _grow(c0, c1, min_cells, g.cols)
+    r0, r1 = fit_span(r0, r1, min_cells, g.rows)
+    c0, c1 = fit_span(c0, c1, min_cells, g.cols)
     return r0, r1, c0, c1
-
-
-def _grow(a: int, b: int, min_len: int, n: int) -> tuple[int, int]:
-    """Widen [a, b) symmetrically to at least ``min_len`` and shift/clip it into [0, n)."""
-    if b - a < min_len:
-        extra = min_len - (b - a)
-        a -= extra // 2
-        b += extra - extra // 2
-    if a < 0:
-        b, a = b - a, 0
-    if b > n:
-        a, b = max(a - (b - n), 0), n
-    return a, b
 
 
 def crop_box_for_world_bounds(

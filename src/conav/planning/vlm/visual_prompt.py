@@ -25,6 +25,7 @@ from PIL import Image
 
 from conav.core.config import VlmConfig
 from conav.core.errors import InputError
+from conav.core.geometry import fit_span
 from conav.core.interfaces import Frontier, MapSnapshot, PlanningContext, RobotState
 
 MAP_MODES = ("semantic", "obstacle")
@@ -120,22 +121,13 @@ def crop_box(snapshot: MapSnapshot, frontiers: Sequence[Frontier], robots: Seque
         return (0, g.rows, 0, g.cols)
     rows = np.concatenate(rows_list)
     cols = np.concatenate(cols_list)
-    r0, r1 = _span(int(rows.min()), int(rows.max()) + 1, g.rows)
-    c0, c1 = _span(int(cols.min()), int(cols.max()) + 1, g.cols)
+    r0, r1 = fit_span(
+        int(rows.min()) - CROP_MARGIN_CELLS, int(rows.max()) + 1 + CROP_MARGIN_CELLS, CROP_MIN_CELLS, g.rows
+    )
+    c0, c1 = fit_span(
+        int(cols.min()) - CROP_MARGIN_CELLS, int(cols.max()) + 1 + CROP_MARGIN_CELLS, CROP_MIN_CELLS, g.cols
+    )
     return r0, r1, c0, c1
-
-
-def _span(a: int, b: int, n: int) -> tuple[int, int]:
-    a, b = a - CROP_MARGIN_CELLS, b + CROP_MARGIN_CELLS
-    if b - a < CROP_MIN_CELLS:
-        extra = CROP_MIN_CELLS - (b - a)
-        a -= extra // 2
-        b += extra - extra // 2
-    if a < 0:
-        b, a = b - a, 0
-    if b > n:
-        a, b = max(0, a - (b - n)), n
-    return a, b
 
 
 def base_layer(snapshot: MapSnapshot, box: Box, map_mode: str) -> NDArray[np.uint8]:
