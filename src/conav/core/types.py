@@ -16,6 +16,8 @@ from numpy.typing import NDArray
 
 #: HM3D ObjectNav goal categories, in the order of habitat's ``category_to_task_category_id``.
 GOAL_CATEGORIES: tuple[str, ...] = ("chair", "bed", "plant", "toilet", "tv_monitor", "sofa")
+#: categories of scene structure (and of geometry without semantics): never objects
+STRUCTURE_CATEGORIES: frozenset[str] = frozenset({"floor", "wall", "ceiling", "door_frame", "unknown"})
 
 
 class Action(IntEnum):

@@ -23,11 +23,8 @@ from numpy.typing import NDArray
 from conav.core.config import PerceptionConfig, TeamConfig
 from conav.core.errors import InputError
 from conav.core.interfaces import Detector
-from conav.core.types import GOAL_CATEGORIES, Detection, Observation
+from conav.core.types import GOAL_CATEGORIES, STRUCTURE_CATEGORIES, Detection, Observation
 from conav.perception.registry import DETECTORS
-
-#: categories of scene structure, never reported as objects
-STRUCTURE_CATEGORIES: frozenset[str] = frozenset({"floor", "wall", "ceiling", "door_frame", "unknown", ""})
 
 
 class _InstanceLike(Protocol):
@@ -95,7 +92,7 @@ class OracleDetector(Detector):
     def _reported(self, category: str) -> bool:
         if category in self.goal_categories:
             return True
-        return self.report_other and category not in STRUCTURE_CATEGORIES
+        return self.report_other and bool(category) and category not in STRUCTURE_CATEGORIES
 
     def detect(self, obs: Observation) -> list[Detection]:
         if obs.instance is None:

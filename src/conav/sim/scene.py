@@ -12,7 +12,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-STRUCTURE_CATEGORIES: frozenset[str] = frozenset({"floor", "wall", "ceiling", "door_frame", "unknown"})
+from conav.core.types import STRUCTURE_CATEGORIES
+
+__all__ = ["STRUCTURE_CATEGORIES", "Instance", "Room", "Scene"]
 
 
 @dataclass
