@@ -57,22 +57,13 @@ def _bench_render(assets: Any, cfg: TeamConfig, start: Pose, frames: int) -> dic
 
 def _run_steps(assets: Any, episode: Any, cfg: TeamConfig, steps: int) -> tuple[Any, list[float], float]:
     """Run the team loop for ``steps`` steps; return the agent, per-step wall times, total seconds."""
-    from conav.agent.team import TeamAgent
-    from conav.eval.episode import episode_seed, team_map_geometry
-    from conav.perception.registry import make_detector
-    from conav.planning.registry import make_planner
-    from conav.sim.env import MultiRobotSim
+    from conav.eval.episode import start_episode
 
     cfg = copy.deepcopy(cfg)
     cfg.max_steps = steps
-    sim = MultiRobotSim(assets.scene, cfg, renderer=assets.renderer, navgrid=assets.navgrid)
-    detector = make_detector(cfg)
-    planner = make_planner(cfg)
-    agent = TeamAgent(cfg, team_map_geometry(cfg, episode), detector, planner, floor_z=assets.scene.floor_z)
-    seed = episode_seed(cfg.seed, episode.scene_id, episode.episode_id)
     t_begin = time.perf_counter()
-    obs = sim.reset(episode, cfg.robots, seed)
-    agent.reset(cfg.robots, episode.object_category, np.random.default_rng(seed))
+    run = start_episode(assets, episode, cfg)
+    sim, agent, obs = run.sim, run.agent, run.observations
     step_times = []
     while not sim.episode_over:
         t0 = time.perf_counter()

@@ -15,6 +15,7 @@ import numpy as np
 from conav.agent.team import TeamAgent
 from conav.core.config import TeamConfig
 from conav.core.geometry import MapGeometry
+from conav.core.interfaces import GlobalPlanner
 from conav.core.types import Episode, Observation
 from conav.eval.metrics import classify_failure, episode_metrics
 from conav.perception.registry import make_detector
@@ -53,6 +54,38 @@ def team_map_geometry(config: TeamConfig, episode: Episode) -> MapGeometry:
     return MapGeometry.centred(x, y, config.map.size_m, config.map.resolution)
 
 
+@dataclass
+class EpisodeStart:
+    """A team reset at the start of an episode, ready for its first ``agent.act``."""
+
+    sim: MultiRobotSim
+    agent: TeamAgent
+    planner: GlobalPlanner
+    observations: list[Observation]
+
+
+def start_episode(
+    assets: SceneAssets, episode: Episode, config: TeamConfig, budget_used_usd: float = 0.0
+) -> EpisodeStart:
+    """Simulator, detector, planner and team loop for ``episode``, all reset with the episode's seed."""
+    seed = episode_seed(config.seed, episode.scene_id, episode.episode_id)
+    sim = MultiRobotSim(assets.scene, config, renderer=assets.renderer, navgrid=assets.navgrid)
+    detector = make_detector(config)
+    set_categories = getattr(detector, "set_scene_categories", None)
+    if set_categories is not None:
+        set_categories({i.id: (i.goal_category or i.category) for i in assets.scene.instances.values()})
+    planner = make_planner(config)
+    set_budget_used = getattr(planner, "set_budget_used", None)
+    if set_budget_used is not None and budget_used_usd > 0:
+        set_budget_used(budget_used_usd)
+    agent = TeamAgent(
+        config, team_map_geometry(config, episode), detector, planner, floor_z=assets.scene.floor_z
+    )
+    observations = sim.reset(episode, config.robots, seed)
+    agent.reset(config.robots, episode.object_category, np.random.default_rng(seed))
+    return EpisodeStart(sim, agent, planner, observations)
+
+
 #: called after every step with (step, observations, agent, sim) — used for videos and live views
 StepHook = Callable[[int, list[Observation], TeamAgent, MultiRobotSim], None]
 
@@ -70,22 +103,8 @@ def run_episode(
     """
     t_start = time.perf_counter()
     assets = scene_assets(scene_spec, config.robot.radius, config.robot.height)
-    seed = episode_seed(config.seed, episode.scene_id, episode.episode_id)
-    sim = MultiRobotSim(assets.scene, config, renderer=assets.renderer, navgrid=assets.navgrid)
-    detector = make_detector(config)
-    set_categories = getattr(detector, "set_scene_categories", None)
-    if set_categories is not None:
-        set_categories({i.id: (i.goal_category or i.category) for i in assets.scene.instances.values()})
-    planner = make_planner(config)
-    set_budget_used = getattr(planner, "set_budget_used", None)
-    if set_budget_used is not None and budget_used_usd > 0:
-        set_budget_used(budget_used_usd)
-    agent = TeamAgent(
-        config, team_map_geometry(config, episode), detector, planner, floor_z=assets.scene.floor_z
-    )
-    rng = np.random.default_rng(seed)
-    observations = sim.reset(episode, config.robots, seed)
-    agent.reset(config.robots, episode.object_category, rng)
+    run = start_episode(assets, episode, config, budget_used_usd)
+    sim, agent, planner, observations = run.sim, run.agent, run.planner, run.observations
     try:
         while not sim.episode_over:
             actions = agent.act(observations)
