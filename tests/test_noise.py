@@ -34,7 +34,10 @@ def test_realsense_rms_follows_intels_formula() -> None:
         assert float(dn.sigma(np.float32(z))) == pytest.approx(expected, rel=1e-5)
         out = dn.apply(wall(z), rng)
         assert np.all(out > 0)
-        assert float(out.mean()) == pytest.approx(z, abs=3 * expected / 500)
+        # noise is Gaussian in disparity, so depth = fB / d is biased by sigma^2 / z (second order);
+        # the tolerance is 5 standard errors of the mean over the 307,200 pixels
+        mean = float(out.astype(np.float64).mean())
+        assert mean == pytest.approx(z + expected**2 / z, abs=5 * expected / math.sqrt(out.size))
         assert float(out.std()) == pytest.approx(expected, rel=0.05)
     # quadratic in range: 4 times the error at twice the distance
     assert float(dn.sigma(np.float32(4.0)) / dn.sigma(np.float32(2.0))) == pytest.approx(4.0, rel=1e-5)

@@ -25,9 +25,11 @@ Colour (``ColourNoiseConfig``): the image is scaled by an exposure gain exp(x), 
 (std ``exposure_sigma``, correlation ``exposure_corr`` per frame), then gets Gaussian noise of variance
 ``shot * I + read^2`` (8-bit counts; the Poissonian-Gaussian model of Foi et al. 2008).
 
-Gaussian draws come from random bytes through a 256-entry table of normal quantiles (``cv2.LUT``),
-one byte per depth pixel and per colour value. Everything is
-vectorised over the frame, and each robot's noise has its own generator seeded from the episode seed.
+Gaussian draws come from random bytes through a 256-entry table of normal quantiles, one byte per
+depth pixel and per colour value. Each model is one compiled pass over the frame
+(``sim/noise_kernels.py``), and each robot's noise has its own generator seeded from the episode seed.
+The stereo model adds its noise in disparity, where it arises, so depth = f B / d carries the small
+second-order bias sigma^2 / z that real stereo depth has.
 """
 
 from __future__ import annotations
@@ -41,6 +43,7 @@ from numpy.typing import NDArray
 
 from conav.core.config import ColourNoiseConfig, DepthNoiseConfig, NoiseConfig
 from conav.core.types import CameraIntrinsics
+from conav.sim import noise_kernels as kernels
 
 #: stereo parameters per model: baseline (m), focal length (px, 0 = the simulated camera's fx),
 #: disparity step (px)
@@ -50,8 +53,6 @@ STEREO_DEFAULTS: dict[str, tuple[float, float, float]] = {
 }
 #: Nguyen et al. 2012 axial noise of the Kinect: sigma = A + B (z - C)^2
 KINECT_AXIAL = (0.0012, 0.0019, 0.4)
-_CROSS = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
-_SECOND_DIFF = np.array([[1.0, -2.0, 1.0]], dtype=np.float32)
 
 
 def normal_quantiles(levels: int = 256, scale: float = 1.0) -> NDArray[np.float32]:
@@ -65,20 +66,11 @@ def normal_quantiles(levels: int = 256, scale: float = 1.0) -> NDArray[np.float3
 _UNIT_NORMAL = normal_quantiles(256, 1.0)
 
 
-class _Buffers:
-    """Work arrays of one image size, reused frame after frame (no page faults per frame)."""
-
-    def __init__(self, shape: tuple[int, ...]) -> None:
-        self.hi = np.empty(shape, np.float32)
-        self.lo = np.empty(shape, np.float32)
-        self.span = np.empty(shape, np.float32)
-        self.tmp = np.empty(shape, np.float32)
-        self.noise = np.empty(shape, np.float32)
-        self.d2 = np.empty(shape, np.float32)
-        self.edge = np.empty(shape, bool)
-        self.invalid = np.empty(shape, bool)
-        self.hole = np.empty(shape, bool)
-        self.b = np.empty(shape, bool)
+def random_bytes(rng: np.random.Generator, n: int) -> NDArray[np.uint8]:
+    """``n`` random bytes from ``rng``'s bit generator, as raw 64-bit words (several times faster
+    than ``Generator.bytes``, and as deterministic)."""
+    words = rng.bit_generator.random_raw((n + 7) // 8)
+    return np.asarray(words, dtype=np.uint64).view(np.uint8)[:n]
 
 
 class DepthNoise:
@@ -101,7 +93,18 @@ class DepthNoise:
         # the neighbourhood span of a plane seen at the grazing limit (2 one-pixel steps)
         self._graze = 2.0 * math.tan(math.radians(config.grazing_max_deg)) / intrinsics.fx
         self._graze_on = config.grazing_max_deg < 90.0
-        self._buf: _Buffers | None = None
+        # the kernel's Gaussian table: in disparity steps (or pixels) for the stereo model, which adds
+        # its noise in disparity (a constant ``subpixel``, the z^2 law in depth); unit for Kinect
+        if config.model == "realsense":
+            self._stereo = True
+            self._scale = self._quant if self._quant > 0 else self.focal * self.baseline
+            unit = (1.0 / step) if step > 0 else 1.0
+            spread = config.subpixel * config.axial_scale * unit
+        else:
+            self._stereo = False
+            self._scale = self._quant
+            spread = config.axial_scale
+        self._normal = (_UNIT_NORMAL * np.float32(spread)).astype(np.float32)
 
     def sigma(self, z: NDArray[np.float32], out: NDArray[np.float32] | None = None) -> NDArray[np.float32]:
         """Axial noise standard deviation (metres) at depth ``z`` (into ``out`` when given)."""
@@ -120,69 +123,60 @@ class DepthNoise:
             s *= np.float32(c.axial_scale)
         return s
 
-    def _buffers(self, shape: tuple[int, ...]) -> _Buffers:
-        if self._buf is None or self._buf.hi.shape != shape:
-            self._buf = _Buffers(shape)
-        return self._buf
-
     def apply(self, depth: NDArray[np.float32], rng: np.random.Generator) -> NDArray[np.float32]:
-        """The noisy depth image; ``depth`` itself is overwritten (float32) when it can be."""
+        """The noisy depth image (a new array; ``depth`` is left as it is)."""
         c = self.config
         z = np.ascontiguousarray(depth, dtype=np.float32)
-        if not z.flags.writeable:
-            z = z.copy()
-        B = self._buffers(z.shape)
-        hi = cv2.dilate(z, _CROSS, dst=B.hi)
-        lo = cv2.erode(z, _CROSS, dst=B.lo)
-        span = np.subtract(hi, lo, out=B.span)
-        tmp = B.tmp
-        hole = np.less_equal(z, 0.0, out=B.hole)
-        d2 = cv2.filter2D(z, -1, _SECOND_DIFF, dst=B.d2, borderType=cv2.BORDER_REPLICATE)
-        np.abs(d2, out=d2)
-        d2v = cv2.filter2D(z, -1, _SECOND_DIFF.T, dst=B.noise, borderType=cv2.BORDER_REPLICATE)
-        np.abs(d2v, out=d2v)
-        np.maximum(d2, d2v, out=d2)
-        edge = np.greater(d2, np.multiply(z, np.float32(c.edge_jump), out=tmp), out=B.edge)
-        np.greater(edge, hole, out=edge)  # edge & ~hole
-        invalid = B.invalid
-        if self._graze_on:
-            np.greater(span, np.multiply(z, np.float32(self._graze), out=tmp), out=invalid)
-            np.greater(invalid, edge, out=invalid)  # grazing & ~edge
+        out = np.empty_like(z)
+        edge = np.empty(z.shape, dtype=np.bool_)
+        raw = random_bytes(rng, z.size).reshape(z.shape)
+        noise = np.asarray(cv2.LUT(raw, self._normal), dtype=np.float32)
+        padded = np.asarray(cv2.copyMakeBorder(z, 1, 1, 1, 1, cv2.BORDER_REPLICATE), dtype=np.float32)
+        graze = self._graze if self._graze_on else 0.0
+        if self._stereo:
+            n_edges = kernels.stereo_depth_noise(
+                padded,
+                noise,
+                out,
+                edge,
+                self._scale,
+                self._quant > 0,
+                c.edge_jump,
+                graze,
+                self.min_depth,
+                self.max_depth,
+            )
         else:
-            invalid.fill(False)
-        invalid |= hole
-        # axial noise: one random byte per pixel through a table of normal quantiles
-        raw = np.frombuffer(rng.bytes(z.size), dtype=np.uint8).reshape(z.shape)
-        cv2.LUT(raw, _UNIT_NORMAL, dst=B.noise)
-        noise = B.noise
-        noise *= self.sigma(z, out=tmp)
-        z += noise
-        if self._quant > 0:
-            q = np.float32(self._quant)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                np.divide(q, z, out=tmp)
-                np.rint(tmp, out=tmp)
-                np.divide(q, tmp, out=z)
-        # object edges: holes or flying pixels between the surfaces around them
-        flat = z.reshape(-1)
-        idx = np.flatnonzero(edge)
-        if len(idx):
+            n_edges = kernels.kinect_depth_noise(
+                padded,
+                noise,
+                out,
+                edge,
+                KINECT_AXIAL,
+                self._quant,
+                c.edge_jump,
+                graze,
+                self.min_depth,
+                self.max_depth,
+            )
+        flat = out.reshape(-1)
+        if n_edges:
+            # object edges: holes or flying pixels between the surfaces around them
+            idx = np.flatnonzero(edge)
             u = rng.random(len(idx))
             flat[idx[u < c.edge_invalid]] = 0.0
             fly = idx[(u >= c.edge_invalid) & (u < c.edge_invalid + c.edge_flying)]
             if len(fly):
-                near, far = lo.reshape(-1)[fly], hi.reshape(-1)[fly]
+                near, far = kernels.edge_surfaces(z, fly)
                 t = rng.random(len(fly)).astype(np.float32)
-                # next to a hole there is no second surface to mix with
-                flat[fly] = np.where(near > 0, near + t * (far - near), np.float32(0.0))
+                mixed = near + t * (far - near)
+                # next to a hole there is no second surface to mix with; out of range reads nothing
+                ok = (near > 0) & (mixed >= self.min_depth) & (mixed <= self.max_depth)
+                flat[fly] = np.where(ok, mixed, np.float32(0.0))
         if c.dropout > 0:
             k = int(rng.binomial(z.size, c.dropout))
             flat[rng.integers(0, z.size, k)] = 0.0
-        b = B.b
-        invalid |= np.less(z, np.float32(self.min_depth), out=b)
-        invalid |= np.greater(z, np.float32(self.max_depth), out=b)
-        np.putmask(z, invalid, np.float32(0.0))
-        return z
+        return out
 
 
 class ColourNoise:
@@ -190,9 +184,6 @@ class ColourNoise:
 
     def __init__(self, config: ColourNoiseConfig, rng: np.random.Generator) -> None:
         self.config = config
-        self._levels = np.arange(256, dtype=np.float64)
-        self._noise: NDArray[np.float32] | None = None
-        self._sigma: NDArray[np.float32] = np.empty(0, np.float32)
         # the auto-exposure state starts from its stationary distribution
         self._log_gain = float(rng.normal(0.0, config.exposure_sigma)) if config.exposure_sigma > 0 else 0.0
 
@@ -207,21 +198,11 @@ class ColourNoise:
             self._log_gain = rho * self._log_gain + math.sqrt(1.0 - rho * rho) * float(
                 rng.normal(0.0, c.exposure_sigma)
             )
-        exposed = np.clip(self._levels * self.gain, 0.0, 255.0)
-        mean_lut = np.rint(exposed).astype(np.uint8)
-        sigma_lut = np.sqrt(c.shot * exposed + c.read * c.read).astype(np.float32)
         img = np.ascontiguousarray(rgb, dtype=np.uint8)
-        if self._noise is None or self._noise.shape != img.shape:
-            self._noise = np.empty(img.shape, np.float32)
-            self._sigma = np.empty(img.shape, np.float32)
-        raw = np.frombuffer(rng.bytes(img.size), dtype=np.uint8).reshape(img.shape)
-        cv2.LUT(raw, _UNIT_NORMAL, dst=self._noise)
-        cv2.LUT(img, sigma_lut, dst=self._sigma)
-        noise = self._noise
-        noise *= self._sigma
-        exposed_img = cv2.LUT(img, mean_lut)
-        out = cv2.add(exposed_img, noise, dtype=cv2.CV_8U)
-        return np.asarray(out, dtype=np.uint8).reshape(img.shape)
+        out = np.empty_like(img)
+        noise = np.asarray(cv2.LUT(random_bytes(rng, img.size), _UNIT_NORMAL), dtype=np.float32)
+        kernels.colour_noise(img.reshape(-1), noise.reshape(-1), self.gain, c.shot, c.read, out.reshape(-1))
+        return out
 
 
 class SensorNoise:
