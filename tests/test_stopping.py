@@ -229,3 +229,54 @@ def test_overlooked_length_measures_the_furniture_a_view_crosses() -> None:
     assert 1.5 < across < 2.5  # rows 96-97 (98-99 count as the TV's, within its tolerance)
     assert past_the_end == 0.0
     assert overlooked_length(obstacle, own, np.zeros((0, 2), np.int64), (101, 60)).shape == (0,)
+
+
+def test_a_thin_object_is_approached_face_on() -> None:
+    """A monitor-like object (0.8 m long, 0.1 m deep) in open space: the stopping cell lies off one of
+    its broad faces, not beside its ends, even for a robot coming along its long axis; a compact object
+    is approached from the robot's side."""
+    obstacle = room()
+    obstacle[59:61, 52:68] = True  # long along the columns (x)
+    tv = chair(59, 61, 52, 68)
+    snap = make_snapshot(obstacle)
+    cx, cy = tv.centre_xy
+    robot = robot_at(0, cx + 2.0, cy)  # 2 m off the object's end, on its long axis
+    choice = choose_stop_goal(snap, tv, [robot], traversible_grid(snap, 0.0), max_distance=1.0)
+    assert choice is not None
+    gx, gy = choice[1].xy
+    assert math.degrees(math.atan2(abs(gy - cy), abs(gx - cx))) > 45.0, (gx - cx, gy - cy)
+    square = room()
+    square[56:64, 56:64] = True
+    blob = chair(56, 64, 56, 64)
+    snap = make_snapshot(square)
+    choice = choose_stop_goal(snap, blob, [robot], traversible_grid(snap, 0.0), max_distance=1.0)
+    assert choice is not None and choice[1].xy[0] > blob.centre_xy[0] + 0.3
+
+
+def test_sight_lines_pass_over_furniture_lower_than_the_camera() -> None:
+    """A monitor at the back of a 0.6 m deep desk, seen from the front: the desk (0.75 m) is lower
+    than the sight line from a 0.88 m camera to the monitor's upper part, a 1.5 m partition is not."""
+    obstacle = room()
+    obstacle[60:62, 52:68] = True  # the monitor, at the back
+    obstacle[48:60, 50:70] = True  # the desk in front of it (towards lower rows)
+    obstacle[62:64, :] = True  # the wall behind both
+    tv = chair(60, 62, 52, 68)
+    top = np.full(obstacle.shape, -1, np.int16)
+    z0 = -0.05
+    layer = lambda h: int(round((h - z0) / RES)) - 1  # noqa: E731 - top of the layer at h
+    top[48:60, 50:70] = layer(0.75)
+    top[60:62, 52:68] = layer(1.2)
+    top[62:64, :] = layer(2.0)
+    snap = make_snapshot(obstacle)
+    snap.top_layer, snap.layer_z0 = top, z0
+    robot = robot_at(0, tv.centre_xy[0], tv.centre_xy[1] - 2.5)
+    trav = traversible_grid(snap, 0.0)
+    assert choose_stop_goal(snap, tv, [robot], trav, max_distance=1.4, camera_height=0.88) is not None
+    gx, gy = choose_stop_goal(snap, tv, [robot], trav, 1.4, 0.88)[1].xy  # type: ignore[index]
+    assert gy < tv.centre_xy[1] - 0.6  # in front of the desk, facing the screen
+    # no heights (or no camera height): the desk blocks every frontal view, as before
+    front = [c for c in [choose_stop_goal(make_snapshot(obstacle), tv, [robot], trav, 1.4, 0.88)] if c]
+    assert not front or front[0][1].xy[1] > tv.centre_xy[1] - 0.6
+    top[48:60, 50:70] = layer(1.5)  # a tall partition instead of a desk
+    tall = choose_stop_goal(snap, tv, [robot], trav, 1.4, 0.88)
+    assert tall is None or tall[1].xy[1] > tv.centre_xy[1] - 0.6

@@ -328,9 +328,10 @@ class TeamAgent:
             keep = st.stop_robot is not None and not rechoose
             pool = [r for r in robots if r.robot_id == st.stop_robot] if keep else robots
             max_d = self.config.local.stop_max_distance
-            choice = choose_stop_goal(snap, target, pool, candidates, max_d)
+            cam = self.config.robot.camera_height
+            choice = choose_stop_goal(snap, target, pool, candidates, max_d, cam)
             if choice is None and keep:
-                choice = choose_stop_goal(snap, target, robots, candidates, max_d)
+                choice = choose_stop_goal(snap, target, robots, candidates, max_d, cam)
             if choice is not None:
                 if (st.stop_robot, st.stop_goal) != choice:
                     st.stop_search_turns = 0

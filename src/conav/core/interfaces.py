@@ -59,6 +59,19 @@ class MapSnapshot:
     targets: list[TargetObject] = field(default_factory=list)
     #: bounding box (row0, row1, col0, col1) (inclusive-exclusive) of everything explored so far
     known_bbox: tuple[int, int, int, int] | None = None
+    #: (rows, cols) int16 voxel layer of the highest point seen in each cell, -1 none (None: unknown)
+    top_layer: NDArray[np.int16] | None = None
+    #: height above the floor (m) of the bottom of layer 0; layers are ``geometry.resolution`` tall
+    layer_z0: float = 0.0
+
+    def top_height(self, rows: NDArray[np.int64], cols: NDArray[np.int64]) -> NDArray[np.float64] | None:
+        """Height above the floor (m) of the top of the highest point seen in the given cells (-inf
+        where nothing was seen); None when the map keeps no heights."""
+        if self.top_layer is None:
+            return None
+        layer = self.top_layer[rows, cols].astype(np.float64)
+        top = self.layer_z0 + (layer + 1.0) * self.geometry.resolution
+        return np.where(layer >= 0, top, -np.inf)
 
     @property
     def confirmed_targets(self) -> list[TargetObject]:

@@ -364,6 +364,8 @@ class TeamMap:
             categories=self.categories,
             targets=self.targets(),
             known_bbox=self.known_bbox,
+            top_layer=self._top_layer.reshape(self.geometry.shape),
+            layer_z0=self.layout.z_min,
         )
 
     def robot_map(self, robot_id: int) -> VoxelMap:

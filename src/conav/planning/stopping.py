@@ -3,12 +3,16 @@
 A stopping cell must be reachable, within ``max_distance`` of the object's cells, and see the object:
 the straight segment from the cell to the object's centre crosses only explored cells and no obstacle
 cell other than the object's own (grown by a small tolerance, since an object's obstacle footprint is
-usually a little larger than its detected cells). When no cell passes, obstacles within 0.3 m of the
-object are allowed on the segment too: furniture the object stands on or next to (a TV stand, a table
-under a plant) is lower than the camera, which looks over it. The 2D map cannot tell such furniture
-from a wall right behind the object, so this second tier may pick a cell behind a thin wall; the
-robots' travel costs favour the side they came from, and views across less of such furniture cost
-less (``OVERLOOK_WEIGHT``). Among the cells that pass, the planner prefers
+usually a little larger than its detected cells), or, where the map keeps heights, only obstacles lower
+than the sight line from the camera to the object's upper part (a desk under a monitor, a chair's seat:
+``line_of_sight_over``; such views cost ``LOW_OVERLOOK_WEIGHT`` per metre over them). When no cell passes,
+obstacles within 0.3 m of the object are allowed on the segment too: furniture the object stands on or
+next to (a TV stand, a table under a plant) is lower than the camera, which looks over it. This tier
+cannot tell such furniture from a wall right behind the object, so it may pick a cell behind a thin
+wall; the robots' travel costs favour the side they came from, and views across less of such furniture cost
+less (``OVERLOOK_WEIGHT``). A thin object (a monitor, a tv, a picture-like panel: its cells are much
+longer than wide) shows almost nothing edge-on, so cells off its broad faces cost up to
+``EDGE_ON_WEIGHT`` more (``edge_on_cost``). Among the cells that pass, the planner prefers
 cells 0.5-0.8 m from the object (close enough for the success radius of view points, far enough not
 to bump into it), in explored space, deep inside the region of cells that pass (every cell within
 ``DEPTH_MARGIN_M`` passes too: a robot whose steps err lands a few cm off its cell and must still be
@@ -47,6 +51,17 @@ EDGE_PENALTY = 1.0
 #: cost (m of travel) per metre of sight line over furniture next to the object (second tier): a view
 #: past the furniture's side beats one over its top, which sees little of the object
 OVERLOOK_WEIGHT = 4.0
+#: the sight line aims this far (m) below the object's top; obstacles this far (m) below it are seen over
+AIM_BELOW_TOP_M = 0.15
+OVER_MARGIN_M = 0.05
+#: the same for a sight line over furniture known (from heights) to be lower than it
+LOW_OVERLOOK_WEIGHT = 1.0
+#: cost (m of travel) of a stopping cell seeing a thin object exactly edge-on (less off the long axis)
+EDGE_ON_WEIGHT = 2.0
+#: an object is thin when its cells' spread along its long axis is this many times the spread across
+THIN_ASPECT = 2.5
+#: and at least this long (m): small blobs have no reliable axis
+THIN_MIN_LENGTH_M = 0.3
 
 
 def line_of_sight(
@@ -81,6 +96,29 @@ def _segment_cells(
     return rr, cc
 
 
+def line_of_sight_over(
+    obstacle: NDArray[np.bool_],
+    top: NDArray[np.float64],
+    opaque: NDArray[np.bool_],
+    allowed: NDArray[np.bool_],
+    starts: NDArray[np.int64],
+    end: tuple[int, int],
+    camera_height: float,
+    aim_height: float,
+) -> NDArray[np.bool_]:
+    """As ``line_of_sight``, in 3D: the sight line rises (or falls) from ``camera_height`` at the start
+    cell to ``aim_height`` at ``end``; an obstacle cell blocks it only when its ``top`` (m) reaches the
+    line (within ``OVER_MARGIN_M``). ``opaque`` cells (unknown space) block whatever their height."""
+    if len(starts) == 0:
+        return np.zeros(0, dtype=bool)
+    rr, cc = _segment_cells(obstacle.shape, starts, end)
+    t = np.linspace(0.0, 1.0, rr.shape[1])[None, :]
+    line = camera_height + t * (aim_height - camera_height)
+    tall = obstacle[rr, cc] & (top[rr, cc] >= line - OVER_MARGIN_M)
+    blocked = (tall | opaque[rr, cc]) & ~allowed[rr, cc]
+    return np.asarray(~blocked.any(axis=1), dtype=bool)
+
+
 def overlooked_length(
     obstacle: NDArray[np.bool_],
     own: NDArray[np.bool_],
@@ -103,8 +141,11 @@ def choose_stop_goal(
     robots: Sequence[RobotState],
     traversible: NDArray[np.bool_],
     max_distance: float = 1.0,
+    camera_height: float | None = None,
 ) -> tuple[int, Goal] | None:
     """(robot id, stopping goal of kind "target") for the robot that reaches a good stopping cell first.
+
+    ``camera_height`` (m) enables the sight lines over low furniture (with a map that keeps heights).
 
     None when no reachable cell with a view of the object is known yet (the team then keeps exploring
     or moves closer).
@@ -136,6 +177,7 @@ def choose_stop_goal(
     lo, hi = PREFERRED_DISTANCE
     extra_all = BAND_WEIGHT * (np.maximum(0.0, lo - d_all) + np.maximum(0.0, d_all - hi))
     extra_all += UNKNOWN_PENALTY * ~snapshot.explored[cr + r0, cc + c0]
+    extra_all += edge_on_cost(cells, np.stack([cr + r0, cc + c0], axis=1), res)
     open_r = radius_cells(OPEN_RADIUS_M, res)
     fields = []
     for robot in robots:
@@ -145,19 +187,33 @@ def choose_stop_goal(
         fields.append((robot.robot_id, compute_field(trav, cell, res, box)))
     end = (centre[0] - r0, centre[1] - c0)
     own = inflate(obj, OBJECT_TOLERANCE_CELLS)
-    for tier, tolerance in enumerate((OBJECT_TOLERANCE_CELLS, radius_cells(SUPPORT_TOLERANCE_M, res))):
-        # strict first; then obstacles near the object (a stand under a TV, a table under a plant: lower
-        # than the camera) may be looked over
-        sees = line_of_sight(opaque, inflate(obj, tolerance), starts, end)
+    over = _sight_over(snapshot, cells, (r0, r1, c0, c1), camera_height)
+    for tier in ("clear", "support"):
+        # clear views first: past every obstacle but the object, or over furniture lower than the sight
+        # line (with heights); then obstacles near the object (a stand under a TV, a table under a
+        # plant: lower than the camera) may be looked over
+        overlooked = np.zeros(len(starts), dtype=np.float64)
+        if tier == "clear":
+            sees = line_of_sight(opaque, inflate(obj, OBJECT_TOLERANCE_CELLS), starts, end)
+            if over is not None:
+                top, aim = over
+                unknown = ~snapshot.explored[r0:r1, c0:c1]
+                cam = float(camera_height or 0.0)
+                above = line_of_sight_over(obstacle, top, unknown, own, starts, end, cam, aim) & ~sees
+                overlooked[above] = (
+                    LOW_OVERLOOK_WEIGHT * res * overlooked_length(obstacle, own, starts[above], end)
+                )
+                sees |= above
+        else:
+            sees = line_of_sight(opaque, inflate(obj, radius_cells(SUPPORT_TOLERANCE_M, res)), starts, end)
+            overlooked[sees] = OVERLOOK_WEIGHT * res * overlooked_length(obstacle, own, starts[sees], end)
         if not sees.any():
             continue
         good = np.zeros(obj.shape, dtype=np.uint8)
         good[cr[sees], cc[sees]] = 1
         deep = cv2.erode(good, disk(radius_cells(DEPTH_MARGIN_M, res)), borderValue=0).astype(bool)
         sr, sc = cr[sees] + r0, cc[sees] + c0
-        extra = extra_all[sees] + EDGE_PENALTY * ~deep[cr[sees], cc[sees]]
-        if tier:
-            extra = extra + OVERLOOK_WEIGHT * res * overlooked_length(obstacle, own, starts[sees], end)
+        extra = extra_all[sees] + EDGE_PENALTY * ~deep[cr[sees], cc[sees]] + overlooked[sees]
         best: tuple[float, int, int] | None = None
         for rid, field in fields:
             cost = field.at(sr, sc) + extra
@@ -169,6 +225,48 @@ def choose_stop_goal(
             x, y = geo.cell_to_world(sr[i], sc[i])
             return rid, Goal((float(x), float(y)), kind="target")
     return None
+
+
+def _sight_over(
+    snapshot: MapSnapshot,
+    object_cells: NDArray[np.int64],
+    box: tuple[int, int, int, int],
+    camera_height: float | None,
+) -> tuple[NDArray[np.float64], float] | None:
+    """(heights of the box's cells, the height the sight line aims at) for ``line_of_sight_over``;
+    None without a camera height or a map that keeps heights."""
+    if camera_height is None or snapshot.top_layer is None:
+        return None
+    r0, r1, c0, c1 = box
+    rr, cc = np.mgrid[r0:r1, c0:c1]
+    top = snapshot.top_height(rr, cc)
+    obj_top = snapshot.top_height(object_cells[:, 0], object_cells[:, 1])
+    if top is None or obj_top is None or not np.isfinite(obj_top).any():
+        return None
+    return top, float(np.max(obj_top)) - AIM_BELOW_TOP_M
+
+
+def edge_on_cost(
+    object_cells: NDArray[np.int64], candidates: NDArray[np.int64], resolution: float
+) -> NDArray[np.float64]:
+    """Per candidate cell, ``EDGE_ON_WEIGHT * |cos a|`` with ``a`` the angle between the object's long
+    axis and the direction from its centre to the cell, when the object is thin (zeros otherwise)."""
+    out = np.zeros(len(candidates), dtype=np.float64)
+    if len(object_cells) < 3 or len(candidates) == 0:
+        return out
+    pts = object_cells.astype(np.float64)
+    mean = pts.mean(axis=0)
+    evals, evecs = np.linalg.eigh(np.cov((pts - mean).T))
+    # spread along and across (std in cells; a one-cell-wide line still has 1/sqrt(12) across)
+    along = math.sqrt(max(float(evals[1]), 0.0))
+    across = math.sqrt(max(float(evals[0]), 0.0) + 1.0 / 12.0)
+    length = along * math.sqrt(12.0) * resolution  # a uniform bar of this length has that spread
+    if along < THIN_ASPECT * across or length < THIN_MIN_LENGTH_M:
+        return out
+    d = candidates.astype(np.float64) - mean
+    norm = np.hypot(d[:, 0], d[:, 1])
+    cos = np.abs(d @ evecs[:, 1]) / np.maximum(norm, 1e-9)
+    return np.asarray(EDGE_ON_WEIGHT * cos, dtype=np.float64)
 
 
 def _centre_cell(target: TargetObject, cells: NDArray[np.int64], geo: MapGeometry) -> tuple[int, int]:
