@@ -83,7 +83,7 @@ def test_room_evidence_recognises_rooms_and_argues_both_ways() -> None:
     bedroom, kind = room_evidence("bed", [("nightstand", 1.0), ("wardrobe", 0.5)])
     assert kind == "bedroom" and bedroom > 0.5
     kitchen, kind = room_evidence("bed", [("stove", 1.0), ("counter", 1.0)])
-    assert kind == "kitchen" and kitchen < 0
+    assert kind == "kitchen" and kitchen < -0.5  # a log ratio: "rarely there" argues as strongly
     toilet, kind = room_evidence("toilet", [("bathtub", 0.8)])
     assert kind == "bathroom" and toilet > 0.5
     assert room_evidence("bed", []) == (0.0, None)

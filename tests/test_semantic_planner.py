@@ -120,3 +120,22 @@ def test_embedding_relatedness_offline(monkeypatch: pytest.MonkeyPatch) -> None:
     ctx = make_context(2, 3, target="bed")
     out = planner(2, source="embedding").assign(ctx)
     assert out.info["relatedness"] == "embedding" and len(out.goals) == 2
+
+
+@pytest.mark.skipif(
+    not embedding_available(), reason="the semantic extra (sentence embeddings) is not installed"
+)
+def test_auto_relatedness_keeps_the_table_and_embeds_only_what_it_does_not_know(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Word similarity puts "bed" near "toilet"; where things stand does not: with the extra, "auto"
+    answers known pairs from the table and only open-vocabulary ones from the embeddings."""
+    monkeypatch.setenv("HF_HUB_OFFLINE", "1")
+    auto = make_relatedness("auto")
+    assert auto.name == "prior+embedding"
+    words = EmbeddingRelatedness()
+    assert float(words("toilet", ["bed"])[0]) > 2 * semantic.DEFAULT_RELATEDNESS  # the embedding's view
+    known = auto("toilet", ["bed", "sink", "chair"])
+    assert known.tolist() == [prior_relatedness("toilet", n) for n in ("bed", "sink", "chair")]
+    novel = auto("microwave", ["stove", "bathtub towel rail"])
+    assert novel.tolist() == pytest.approx(words("microwave", ["stove", "bathtub towel rail"]).tolist())

@@ -4,9 +4,10 @@ Room recognition: the objects mapped near a frontier (the category layer, within
 vote for room kinds through ``ROOM_SIGNS`` (a stove says kitchen, a nightstand bedroom), each vote
 weighted by the object's strength near the frontier (as in the co-occurrence evidence). The votes give
 a posterior over room kinds and a confidence (the strongest vote, at most 1). The room evidence of the
-frontier for a target is ``confidence * (sum_r P(r) P(target | r) - mean_r P(target | r))``: positive
-where the room the frontier opens into usually holds the target, negative where it usually does not
-(a bed is not searched for beyond a kitchen counter), 0 where nothing telling was seen. The robot sees
+frontier for a target is ``confidence * tanh(log(sum_r P(r) P(target | r) / mean_r P(target | r)))``:
+how much likelier than in a room of unknown kind the target is there, as a log ratio squashed into
+(-1, 1), so that a room that rarely holds the target (a bed beyond a kitchen counter) counts as much
+against as a telling one counts for; 0 where nothing telling was seen. The robot sees
 through doorways, so the objects near a frontier at the end of what it saw are those of the room that
 the frontier leads into.
 
@@ -20,6 +21,7 @@ Both use only the team's map: categories of detections, explored and obstacle ce
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import cv2
@@ -49,11 +51,19 @@ ROOM_SIGNS: dict[str, dict[str, float]] = {
 #: target -> room kind -> how likely a room of that kind holds one (rooms not listed: ``_ELSEWHERE``)
 TARGET_ROOMS: dict[str, dict[str, float]] = {
     "bed": {"bedroom": 0.95},
-    "toilet": {"bathroom": 0.95},
+    "toilet": {"bathroom": 0.95, "bedroom": 0.2},  # en-suite bathrooms open off bedrooms
     "sofa": {"living_room": 0.9, "office": 0.1},
     "tv monitor": {"living_room": 0.65, "bedroom": 0.2, "office": 0.45},
     "chair": {"dining_room": 0.95, "kitchen": 0.6, "office": 0.9, "living_room": 0.4, "bedroom": 0.2},
-    "plant": {"living_room": 0.5, "dining_room": 0.5, "office": 0.35, "kitchen": 0.3, "bathroom": 0.25},
+    "plant": {  # plants stand in every kind of room, most often where people sit
+        "living_room": 0.5,
+        "dining_room": 0.4,
+        "office": 0.35,
+        "kitchen": 0.3,
+        "bedroom": 0.25,
+        "bathroom": 0.2,
+        "utility": 0.1,
+    },
 }
 _ELSEWHERE = 0.05
 ROOM_KINDS = tuple(ROOM_SIGNS)
@@ -90,7 +100,8 @@ def room_evidence(target: str, near: Sequence[tuple[str, float]]) -> tuple[float
     confidence = min(1.0, float(votes.max()))
     posterior = votes / votes.sum()
     p_target = np.array([likely.get(k, _ELSEWHERE) for k in ROOM_KINDS])
-    value = confidence * (float(posterior @ p_target) - float(p_target.mean()))
+    ratio = float(posterior @ p_target) / float(p_target.mean())
+    value = confidence * math.tanh(math.log(ratio))
     return value, ROOM_KINDS[int(np.argmax(votes))]
 
 
