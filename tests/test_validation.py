@@ -10,6 +10,7 @@ import pytest
 
 from conav.cli import main
 from conav.core.config import TeamConfig, noise_id, noise_preset
+from conav.core.errors import InputError
 from conav.core.validation import ConfigFieldError, validate_config
 from conav.eval.results import result_key
 
@@ -89,3 +90,18 @@ def test_noisy_run_records_its_noise(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert rec3["noise"] == "none" and "noise_id" not in rec3
     keys = {result_key(r) for r in (rec, rec2, rec3)}
     assert len(keys) == 3  # --resume keeps runs with different noise apart
+
+
+def test_planner_options_are_set_with_set_and_misspelt_ones_named() -> None:
+    from conav.core.config import apply_overrides
+    from conav.planning.semantic import SemanticPlanner
+
+    cfg = TeamConfig()
+    apply_overrides(cfg, {"planner.options.spread_m": 2.0, "planner.options.semantic_relatedness": "prior"})
+    assert cfg.planner.options == {"spread_m": 2.0, "semantic_relatedness": "prior"}
+    assert SemanticPlanner(cfg).spread_m == 2.0
+    with pytest.raises(InputError, match="planner.options.NAME"):
+        apply_overrides(cfg, {"planner.options.spread.m": 1.0})
+    cfg.planner.options["spred_m"] = 2.0
+    with pytest.raises(InputError, match="spred_m not an option of the semantic planner"):
+        SemanticPlanner(cfg)

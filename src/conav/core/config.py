@@ -379,15 +379,27 @@ class TeamConfig:
 
 
 def apply_overrides(obj: Any, overrides: dict[str, Any], where: str = "config") -> None:
-    """Set nested dataclass fields from a flat ``{"planner.cu_lambda": 2.0}`` mapping, with clear errors."""
+    """Set nested dataclass fields from a flat ``{"planner.cu_lambda": 2.0}`` mapping, with clear errors.
+
+    Keys of free-form option maps are set the same way: ``planner.options.semantic_weight`` (the
+    planner checks its own options and names any it cannot use)."""
     for key, value in overrides.items():
         target = obj
         parts = key.split(".")
-        for part in parts[:-1]:
+        for i, part in enumerate(parts[:-1]):
             if not hasattr(target, part):
                 raise InputError(f"{where}: unknown section {part!r} in {key!r}")
             target = getattr(target, part)
-        leaf = parts[-1]
-        if not dataclasses.is_dataclass(target) or leaf not in {f.name for f in dataclasses.fields(target)}:
-            raise InputError(f"{where}: unknown field {key!r}")
-        setattr(target, leaf, value)
+            if isinstance(target, dict):
+                if i != len(parts) - 2 or not parts[-1]:
+                    raise InputError(f"{where}: {key!r}: set one option as {'.'.join(parts[: i + 1])}.NAME")
+                target[parts[-1]] = value
+                break
+        else:
+            _set_field(target, parts[-1], key, value, where)
+
+
+def _set_field(target: Any, leaf: str, key: str, value: Any, where: str) -> None:
+    if not dataclasses.is_dataclass(target) or leaf not in {f.name for f in dataclasses.fields(target)}:
+        raise InputError(f"{where}: unknown field {key!r}")
+    setattr(target, leaf, value)

@@ -332,6 +332,25 @@ def frontier_evidence(
     return evidence, seen
 
 
+#: the options the semantic planner reads (its own and those of cost-utility planning it builds on)
+SEMANTIC_OPTIONS = frozenset(
+    {
+        "semantic_weight",
+        "semantic_radius_m",
+        "semantic_relatedness",
+        "length_weight",
+        "room_weight",
+        "gain_weight",
+        "gain_radius_m",
+        "spread_m",
+        "spread_radius_m",
+        "keep_bonus",
+        "field_scale",
+        "cu_utility",
+    }
+)
+
+
 class SemanticPlanner(CostUtilityPlanner):
     name = "semantic"
 
@@ -352,6 +371,12 @@ class SemanticPlanner(CostUtilityPlanner):
                 "planner.options: semantic_weight, semantic_radius_m, length_weight, room_weight, "
                 "gain_weight, gain_radius_m, spread_m and spread_radius_m must be numbers"
             ) from None
+        unknown = sorted(set(opts) - SEMANTIC_OPTIONS)
+        if unknown:
+            raise InputError(
+                f"planner.options: {', '.join(unknown)} not an option of the semantic planner "
+                f"(options: {', '.join(sorted(SEMANTIC_OPTIONS))})"
+            )
         for key, value in (("semantic_radius_m", self.radius_m), ("gain_radius_m", self.gain_radius_m)):
             if value <= 0:
                 raise InputError(f"planner.options.{key}: must be positive, got {value}")
