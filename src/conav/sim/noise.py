@@ -95,14 +95,12 @@ class DepthNoise:
         self._graze_on = config.grazing_max_deg < 90.0
         # the kernel's Gaussian table: in disparity steps (or pixels) for the stereo model, which adds
         # its noise in disparity (a constant ``subpixel``, the z^2 law in depth); unit for Kinect
-        if config.model == "realsense":
-            self._stereo = True
-            self._scale = self._quant if self._quant > 0 else self.focal * self.baseline
-            unit = (1.0 / step) if step > 0 else 1.0
-            spread = config.subpixel * config.axial_scale * unit
+        self._stereo = config.model == "realsense"
+        # the kernel's scale: f B / step, or -f B where depth is not quantised
+        self._scale = self._quant if self._quant > 0 else -self.focal * self.baseline
+        if self._stereo:
+            spread = config.subpixel * config.axial_scale * ((1.0 / step) if step > 0 else 1.0)
         else:
-            self._stereo = False
-            self._scale = self._quant
             spread = config.axial_scale
         self._normal = (_UNIT_NORMAL * np.float32(spread)).astype(np.float32)
 
@@ -132,33 +130,19 @@ class DepthNoise:
         raw = random_bytes(rng, z.size).reshape(z.shape)
         noise = np.asarray(cv2.LUT(raw, self._normal), dtype=np.float32)
         padded = np.asarray(cv2.copyMakeBorder(z, 1, 1, 1, 1, cv2.BORDER_REPLICATE), dtype=np.float32)
-        graze = self._graze if self._graze_on else 0.0
-        if self._stereo:
-            n_edges = kernels.stereo_depth_noise(
-                padded,
-                noise,
-                out,
-                edge,
-                self._scale,
-                self._quant > 0,
-                c.edge_jump,
-                graze,
-                self.min_depth,
-                self.max_depth,
-            )
-        else:
-            n_edges = kernels.kinect_depth_noise(
-                padded,
-                noise,
-                out,
-                edge,
-                KINECT_AXIAL,
-                self._quant,
-                c.edge_jump,
-                graze,
-                self.min_depth,
-                self.max_depth,
-            )
+        n_edges = kernels.depth_noise(
+            padded,
+            noise,
+            out,
+            edge,
+            self._stereo,
+            KINECT_AXIAL,
+            self._scale,
+            c.edge_jump,
+            self._graze if self._graze_on else 0.0,
+            self.min_depth,
+            self.max_depth,
+        )
         flat = out.reshape(-1)
         if n_edges:
             # object edges: holes or flying pixels between the surfaces around them

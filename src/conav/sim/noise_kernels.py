@@ -37,49 +37,12 @@ def _keep(
 
 
 @_jit
-def stereo_depth_noise(
+def depth_noise(
     zp: NDArray[np.float32],
     noise: NDArray[np.float32],
     out: NDArray[np.float32],
     edge: NDArray[np.bool_],
-    scale: float,
-    quantise: bool,
-    edge_jump: float,
-    graze: float,
-    min_depth: float,
-    max_depth: float,
-) -> int:
-    """Stereo depth noise into ``out`` and the object-edge mask into ``edge``; returns the number of
-    edge pixels. ``zp`` is the clean depth padded by one replicated pixel; ``noise`` holds Gaussian
-    draws in disparity units (steps, or pixels without quantisation), ``scale`` is f B / step (or
-    f B). Holes (0) stay 0."""
-    rows, cols = out.shape
-    count = 0
-    sc, jump, gz = np.float32(scale), np.float32(edge_jump), np.float32(graze)
-    lo_ok, hi_ok = np.float32(min_depth), np.float32(max_depth)
-    zero, half = np.float32(0.0), np.float32(0.5)
-    for i in range(rows):
-        zu, zc, zd = zp[i], zp[i + 1], zp[i + 2]
-        ni, oi, ei = noise[i], out[i], edge[i]
-        for j in range(cols):
-            c = zc[j + 1]
-            is_edge, keep = _keep(c, zu[j + 1], zd[j + 1], zc[j], zc[j + 2], jump, gz)
-            d = sc / c + ni[j]
-            if quantise:
-                d = np.float32(math.floor(d + half))
-            v = sc / d
-            oi[j] = v if keep & (d > zero) & (v >= lo_ok) & (v <= hi_ok) else zero
-            ei[j] = is_edge
-            count += int(is_edge)
-    return count
-
-
-@_jit
-def kinect_depth_noise(
-    zp: NDArray[np.float32],
-    noise: NDArray[np.float32],
-    out: NDArray[np.float32],
-    edge: NDArray[np.bool_],
+    stereo: bool,
     axial: tuple[float, float, float],
     scale: float,
     edge_jump: float,
@@ -87,12 +50,17 @@ def kinect_depth_noise(
     min_depth: float,
     max_depth: float,
 ) -> int:
-    """As ``stereo_depth_noise`` for the Kinect: unit ``noise`` times sigma = a + b (z - z0)^2 in depth,
-    then disparity quantisation when ``scale`` (f B / step) is positive."""
+    """Noisy depth into ``out`` and the object-edge mask into ``edge``; returns the number of edge
+    pixels. ``zp`` is the clean depth padded by one replicated pixel. Holes (0) stay 0.
+
+    ``stereo``: ``noise`` holds Gaussian draws in disparity units (steps, or pixels without
+    quantisation). Kinect: ``noise`` is unit Gaussian, sigma = a + b (z - z0)^2 in depth (``axial``).
+    ``scale`` is f B / step, and disparity is rounded to whole steps; -f B means no rounding."""
     rows, cols = out.shape
     count = 0
     ka, kb, kz = np.float32(axial[0]), np.float32(axial[1]), np.float32(axial[2])
-    sc, jump, gz = np.float32(scale), np.float32(edge_jump), np.float32(graze)
+    quantise = scale > 0.0
+    sc, jump, gz = np.float32(abs(scale)), np.float32(edge_jump), np.float32(graze)
     lo_ok, hi_ok = np.float32(min_depth), np.float32(max_depth)
     zero, half = np.float32(0.0), np.float32(0.5)
     for i in range(rows):
@@ -101,11 +69,12 @@ def kinect_depth_noise(
         for j in range(cols):
             c = zc[j + 1]
             is_edge, keep = _keep(c, zu[j + 1], zd[j + 1], zc[j], zc[j + 2], jump, gz)
-            v = c + (ka + kb * (c - kz) * (c - kz)) * ni[j]
-            if sc > zero:
-                d = np.float32(math.floor(sc / v + half))
-                v = sc / d
-            oi[j] = v if keep & (v >= lo_ok) & (v <= hi_ok) else zero
+            # disparity of the noisy return: noise added in disparity (stereo) or in depth (Kinect)
+            d = sc / c + ni[j] if stereo else sc / (c + (ka + kb * (c - kz) * (c - kz)) * ni[j])
+            if quantise:
+                d = np.float32(math.floor(d + half))
+            v = sc / d
+            oi[j] = v if keep & (d > zero) & (v >= lo_ok) & (v <= hi_ok) else zero
             ei[j] = is_edge
             count += int(is_edge)
     return count
