@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import math
 from statistics import NormalDist
+from typing import Any
 
 import cv2
 import numpy as np
@@ -64,6 +65,7 @@ def normal_quantiles(levels: int = 256, scale: float = 1.0) -> NDArray[np.float3
 
 
 _UNIT_NORMAL = normal_quantiles(256, 1.0)
+_UNIT_NORMAL_FIXED = np.rint(_UNIT_NORMAL * kernels.NOISE_ONE).astype(np.int16)
 
 
 def random_bytes(rng: np.random.Generator, n: int) -> NDArray[np.uint8]:
@@ -71,6 +73,20 @@ def random_bytes(rng: np.random.Generator, n: int) -> NDArray[np.uint8]:
     than ``Generator.bytes``, and as deterministic)."""
     words = rng.bit_generator.random_raw((n + 7) // 8)
     return np.asarray(words, dtype=np.uint64).view(np.uint8)[:n]
+
+
+class _WorkArrays:
+    """Scratch arrays reused frame after frame: a long-running process would otherwise map fresh pages
+    for every frame (what is returned is always a new array)."""
+
+    def __init__(self) -> None:
+        self._arrays: dict[str, NDArray[Any]] = {}
+
+    def get(self, name: str, shape: tuple[int, ...], dtype: type) -> NDArray[Any]:
+        a = self._arrays.get(name)
+        if a is None or a.shape != shape or a.dtype != dtype:
+            a = self._arrays[name] = np.empty(shape, dtype=dtype)
+        return a
 
 
 class DepthNoise:
@@ -103,6 +119,7 @@ class DepthNoise:
         else:
             spread = config.axial_scale
         self._normal = (_UNIT_NORMAL * np.float32(spread)).astype(np.float32)
+        self._work = _WorkArrays()
 
     def sigma(self, z: NDArray[np.float32], out: NDArray[np.float32] | None = None) -> NDArray[np.float32]:
         """Axial noise standard deviation (metres) at depth ``z`` (into ``out`` when given)."""
@@ -126,10 +143,13 @@ class DepthNoise:
         c = self.config
         z = np.ascontiguousarray(depth, dtype=np.float32)
         out = np.empty_like(z)
-        edge = np.empty(z.shape, dtype=np.bool_)
+        h, w = z.shape
+        edge = self._work.get("edge", (h, w), np.bool_)
         raw = random_bytes(rng, z.size).reshape(z.shape)
-        noise = np.asarray(cv2.LUT(raw, self._normal), dtype=np.float32)
-        padded = np.asarray(cv2.copyMakeBorder(z, 1, 1, 1, 1, cv2.BORDER_REPLICATE), dtype=np.float32)
+        noise = self._work.get("noise", (h, w), np.float32)
+        cv2.LUT(raw, self._normal, dst=noise)
+        padded = self._work.get("padded", (h + 2, w + 2), np.float32)
+        cv2.copyMakeBorder(z, 1, 1, 1, 1, cv2.BORDER_REPLICATE, dst=padded)
         n_edges = kernels.depth_noise(
             padded,
             noise,
@@ -170,6 +190,7 @@ class ColourNoise:
         self.config = config
         # the auto-exposure state starts from its stationary distribution
         self._log_gain = float(rng.normal(0.0, config.exposure_sigma)) if config.exposure_sigma > 0 else 0.0
+        self._work = _WorkArrays()
 
     @property
     def gain(self) -> float:
@@ -184,7 +205,8 @@ class ColourNoise:
             )
         img = np.ascontiguousarray(rgb, dtype=np.uint8)
         out = np.empty_like(img)
-        noise = np.asarray(cv2.LUT(random_bytes(rng, img.size), _UNIT_NORMAL), dtype=np.float32)
+        noise = self._work.get("noise", img.shape, np.int16)
+        cv2.LUT(random_bytes(rng, img.size).reshape(img.shape), _UNIT_NORMAL_FIXED, dst=noise)
         kernels.colour_noise(img.reshape(-1), noise.reshape(-1), self.gain, c.shot, c.read, out.reshape(-1))
         return out
 

@@ -14,6 +14,9 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
+#: fixed-point unit of the colour kernel's Gaussian draws (int16: |draw| < 32 sigma)
+NOISE_ONE = 1024
+
 _jit = numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
 
 
@@ -105,17 +108,19 @@ def edge_surfaces(
 @_jit
 def colour_noise(
     img: NDArray[np.uint8],
-    noise: NDArray[np.float32],
+    noise: NDArray[np.int16],
     gain: float,
     shot: float,
     read: float,
     out: NDArray[np.uint8],
 ) -> None:
     """Over the flat arrays: exposed ``e = min(gain I, 255)``, then
-    ``out = clip(rint(e + sqrt(shot e + read^2) * noise), 0, 255)`` (``noise`` unit Gaussian)."""
+    ``out = clip(rint(e + sqrt(shot e + read^2) * noise / NOISE_ONE), 0, 255)`` (``noise`` unit
+    Gaussian in fixed point: half the memory traffic of float32)."""
     g, k, r2 = np.float32(gain), np.float32(shot), np.float32(read * read)
+    unit = np.float32(1.0 / NOISE_ONE)
     top, half = np.float32(255.0), np.float32(0.5)
     for i in range(img.size):
         e = min(g * np.float32(img[i]), top)
-        v = math.floor(e + math.sqrt(k * e + r2) * noise[i] + half)
+        v = np.float32(math.floor(e + math.sqrt(k * e + r2) * (np.float32(noise[i]) * unit) + half))
         out[i] = np.uint8(min(max(v, np.float32(0.0)), top))
