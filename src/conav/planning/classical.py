@@ -76,6 +76,9 @@ from conav.planning.goal_sampling import (
 from conav.planning.random_sampling import RandomPlanner
 from conav.planning.registry import PLANNERS
 
+#: the planner options that cost-utility planning reads (``keep_bonus`` and ``field_scale`` for every
+#: classical planner, ``cu_utility`` for cost-utility and the planners built on it)
+COST_UTILITY_OPTIONS = frozenset({"keep_bonus", "field_scale", "cu_utility"})
 #: a stuck robot is not sent back to a frontier within this distance (m) of the goal it was stuck on
 STUCK_AVOID_RADIUS = 0.5
 #: fallback goals are drawn at least this far (m) beyond the local policy's goal radius

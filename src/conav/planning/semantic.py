@@ -48,7 +48,7 @@ from numpy.typing import NDArray
 from conav.core.config import TeamConfig
 from conav.core.errors import InputError
 from conav.core.interfaces import Assignment, Frontier, GlobalPlanner, MapSnapshot, PlanningContext
-from conav.planning.classical import CostUtilityPlanner, greedy_pairs
+from conav.planning.classical import COST_UTILITY_OPTIONS, CostUtilityPlanner, greedy_pairs
 from conav.planning.embed_worker import EmbeddingProcess
 from conav.planning.registry import PLANNERS
 from conav.planning.semantic_rooms import room_evidence, unexplored_fraction
@@ -168,15 +168,18 @@ def table_relatedness(target: str, name: str) -> float | None:
         return max(found)
     if t not in _TABLE and n not in _TABLE:
         return None
+    return _unlisted(t, n)
+
+
+def _unlisted(t: str, n: str) -> float:
+    """Relatedness of a pair (normalised names) the table does not list: plants stand anywhere."""
     return PLANT_DEFAULT_RELATEDNESS if "plant" in (t, n) else DEFAULT_RELATEDNESS
 
 
 def prior_relatedness(target: str, name: str) -> float:
     """Relatedness in [0, 1] of a seen category ``name`` to the ``target`` from the co-occurrence table."""
     found = table_relatedness(target, name)
-    if found is not None:
-        return found
-    return PLANT_DEFAULT_RELATEDNESS if "plant" in (_norm(target), _norm(name)) else DEFAULT_RELATEDNESS
+    return found if found is not None else _unlisted(_norm(target), _norm(name))
 
 
 class Relatedness(Protocol):
@@ -333,22 +336,17 @@ def frontier_evidence(
 
 
 #: the options the semantic planner reads (its own and those of cost-utility planning it builds on)
-SEMANTIC_OPTIONS = frozenset(
-    {
-        "semantic_weight",
-        "semantic_radius_m",
-        "semantic_relatedness",
-        "length_weight",
-        "room_weight",
-        "gain_weight",
-        "gain_radius_m",
-        "spread_m",
-        "spread_radius_m",
-        "keep_bonus",
-        "field_scale",
-        "cu_utility",
-    }
-)
+SEMANTIC_OPTIONS = COST_UTILITY_OPTIONS | {
+    "semantic_weight",
+    "semantic_radius_m",
+    "semantic_relatedness",
+    "length_weight",
+    "room_weight",
+    "gain_weight",
+    "gain_radius_m",
+    "spread_m",
+    "spread_radius_m",
+}
 
 
 class SemanticPlanner(CostUtilityPlanner):

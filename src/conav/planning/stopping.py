@@ -196,9 +196,8 @@ def choose_stop_goal(
         if tier == "clear":
             sees = line_of_sight(opaque, inflate(obj, OBJECT_TOLERANCE_CELLS), starts, end)
             if over is not None:
-                top, aim = over
+                top, cam, aim = over
                 unknown = ~snapshot.explored[r0:r1, c0:c1]
-                cam = float(camera_height or 0.0)
                 above = line_of_sight_over(obstacle, top, unknown, own, starts, end, cam, aim) & ~sees
                 overlooked[above] = (
                     LOW_OVERLOOK_WEIGHT * res * overlooked_length(obstacle, own, starts[above], end)
@@ -232,9 +231,9 @@ def _sight_over(
     object_cells: NDArray[np.int64],
     box: tuple[int, int, int, int],
     camera_height: float | None,
-) -> tuple[NDArray[np.float64], float] | None:
-    """(heights of the box's cells, the height the sight line aims at) for ``line_of_sight_over``;
-    None without a camera height or a map that keeps heights."""
+) -> tuple[NDArray[np.float64], float, float] | None:
+    """(heights of the box's cells, the camera height, the height the sight line aims at) for
+    ``line_of_sight_over``; None without a camera height or a map that keeps heights."""
     if camera_height is None or snapshot.top_layer is None:
         return None
     r0, r1, c0, c1 = box
@@ -243,7 +242,7 @@ def _sight_over(
     obj_top = snapshot.top_height(object_cells[:, 0], object_cells[:, 1])
     if top is None or obj_top is None or not np.isfinite(obj_top).any():
         return None
-    return top, float(np.max(obj_top)) - AIM_BELOW_TOP_M
+    return top, float(camera_height), float(np.max(obj_top)) - AIM_BELOW_TOP_M
 
 
 def edge_on_cost(

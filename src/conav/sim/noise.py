@@ -106,9 +106,9 @@ class DepthNoise:
         step = config.disparity_step_px or step
         #: z_quantised = C / rint(C / z) with C = f B / step
         self._quant = self.focal * self.baseline / step if step > 0 else 0.0
-        # the neighbourhood span of a plane seen at the grazing limit (2 one-pixel steps)
-        self._graze = 2.0 * math.tan(math.radians(config.grazing_max_deg)) / intrinsics.fx
-        self._graze_on = config.grazing_max_deg < 90.0
+        # the neighbourhood span of a plane seen at the grazing limit (2 one-pixel steps); 0 = no limit
+        limit = math.radians(config.grazing_max_deg)
+        self._graze = 2.0 * math.tan(limit) / intrinsics.fx if config.grazing_max_deg < 90.0 else 0.0
         # the kernel's Gaussian table: in disparity steps (or pixels) for the stereo model, which adds
         # its noise in disparity (a constant ``subpixel``, the z^2 law in depth); unit for Kinect
         self._stereo = config.model == "realsense"
@@ -159,7 +159,7 @@ class DepthNoise:
             KINECT_AXIAL,
             self._scale,
             c.edge_jump,
-            self._graze if self._graze_on else 0.0,
+            self._graze,
             self.min_depth,
             self.max_depth,
         )
