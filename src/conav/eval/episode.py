@@ -18,6 +18,7 @@ from conav.core.geometry import MapGeometry
 from conav.core.interfaces import GlobalPlanner
 from conav.core.types import Episode, Observation
 from conav.eval.metrics import classify_failure, episode_metrics
+from conav.eval.oracle_planner import goal_distance_from
 from conav.eval.settings import non_default_settings, settings_hash
 from conav.perception.learned import preload as preload_perception
 from conav.perception.registry import make_detector
@@ -104,6 +105,10 @@ def start_episode(
     if set_instance_source is not None:
         set_instance_source(sim.instance_image)
     planner = make_planner(config)
+    set_goal_distance = getattr(planner, "set_goal_distance", None)
+    if set_goal_distance is not None:
+        # the frontier oracle (an upper bound for evaluation) gets the episode's truth from here
+        set_goal_distance(goal_distance_from(assets.navgrid, episode.view_point_xy))
     set_budget_ledger = getattr(planner, "set_budget_ledger", None)
     if set_budget_ledger is not None and budget is not None:
         set_budget_ledger(budget)

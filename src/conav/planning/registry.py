@@ -11,7 +11,12 @@ from conav.core.registry import Registry
 PLANNERS: Registry[GlobalPlanner] = Registry("planner")
 
 #: modules whose import registers planners; optional ones may fail to import (missing extras)
-_PLANNER_MODULES = ("conav.planning.classical", "conav.planning.semantic", "conav.planning.vlm.planner")
+_PLANNER_MODULES = (
+    "conav.planning.classical",
+    "conav.planning.semantic",
+    "conav.planning.vlm.planner",
+    "conav.eval.oracle_planner",  # the frontier oracle reads the episode's truth: evaluation only
+)
 
 
 def load_planners() -> None:

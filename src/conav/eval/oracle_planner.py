@@ -1,0 +1,89 @@
+"""The frontier oracle: an upper bound on what choosing frontiers well can buy, for evaluation only.
+
+Registered as ``oracle``. It plans like cost-utility (same geodesic costs on the team's map, same
+de-confliction, keep bonus and fallbacks) but scores robot r for frontier f by the *true* remaining
+distance ``-(C(r, f) + D(f))``, with ``D(f)`` the geodesic distance (on the scene's navigability grid)
+from the frontier's target to the nearest goal view point of the episode. A planner that only sees the
+team's map can at best approach it: its gain over greedy is the headroom that frontier choice has on a
+benchmark, everything else (local planning, when the target is recognised, stopping) being equal.
+
+It reads the episode's truth, so it lives in ``eval`` and gets that truth from ``start_episode``
+(``set_goal_distance``); built anywhere else it refuses to plan.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from conav.core.config import TeamConfig
+from conav.core.errors import InputError
+from conav.core.interfaces import GlobalPlanner, PlanningContext
+from conav.planning.classical import COST_UTILITY_OPTIONS, FrontierPlanner
+from conav.planning.registry import PLANNERS
+from conav.sim.navigability import NavGrid
+
+#: world (N, 2) points -> true geodesic metres to the nearest goal view point (inf where unknown)
+GoalDistance = Callable[[NDArray[np.float64]], NDArray[np.float64]]
+#: a frontier whose true distance is unknown (its target off the navigability grid) counts as this
+#: many metres farther than the farthest known one
+UNKNOWN_EXTRA_M = 5.0
+
+
+def goal_distance_from(navgrid: NavGrid, view_points_xy: NDArray[np.float64]) -> GoalDistance:
+    """True geodesic distance to the nearest of ``view_points_xy``, snapped onto the grid within 0.5 m."""
+    field = navgrid.distance_field(view_points_xy)
+
+    def distance(xy: NDArray[np.float64]) -> NDArray[np.float64]:
+        out = np.full(len(xy), math.inf)
+        for i, (x, y) in enumerate(np.asarray(xy, dtype=np.float64).reshape(-1, 2)):
+            v = navgrid.field_value(field, float(x), float(y))
+            if not math.isfinite(v):
+                rc = navgrid.snap_cell(float(x), float(y), 0.5)
+                if rc is not None:
+                    cx, cy = navgrid.geometry.cell_to_world(*rc)
+                    v = float(field[rc]) + math.hypot(float(cx) - x, float(cy) - y)
+            out[i] = v
+        return out
+
+    return distance
+
+
+class OracleFrontierPlanner(FrontierPlanner):
+    name = "oracle"
+    method = "greedy"
+
+    def __init__(self, config: TeamConfig) -> None:
+        super().__init__(config)
+        unknown = sorted(set(config.planner.options) - COST_UTILITY_OPTIONS)
+        if unknown:
+            raise InputError(
+                f"planner.options: {', '.join(unknown)} not an option of the oracle planner "
+                f"(options: {', '.join(sorted(COST_UTILITY_OPTIONS))})"
+            )
+        self._goal_distance: GoalDistance | None = None
+
+    def set_goal_distance(self, distance: GoalDistance) -> None:
+        """The episode's truth, from the evaluation (``eval.episode.start_episode``)."""
+        self._goal_distance = distance
+
+    def scores(self, costs: NDArray[np.float64], ctx: PlanningContext) -> NDArray[np.float64]:
+        if self._goal_distance is None:
+            raise InputError(
+                "planner 'oracle' reads the episode's ground truth and runs only inside an evaluation "
+                "(conav eval / conav run on the embedded simulator)"
+            )
+        targets = np.array([f.target_xy for f in ctx.frontiers], dtype=np.float64).reshape(-1, 2)
+        remaining = self._goal_distance(targets)
+        known = np.isfinite(remaining)
+        worst = float(remaining[known].max()) if known.any() else 0.0
+        remaining = np.where(known, remaining, worst + UNKNOWN_EXTRA_M)
+        return -(costs + remaining[None, :])
+
+
+@PLANNERS.register("oracle")
+def make_oracle_planner(config: TeamConfig) -> GlobalPlanner:
+    return OracleFrontierPlanner(config)
