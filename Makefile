@@ -46,7 +46,7 @@ demo: setup
 	$(BIN)/conav demo --out demo_out
 
 lint: setup
-	$(BIN)/ruff check src tests
+	$(BIN)/ruff check src tests scripts
 	$(BIN)/mypy
 
 test: setup lint

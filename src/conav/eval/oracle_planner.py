@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
@@ -24,7 +25,9 @@ from conav.core.errors import InputError
 from conav.core.interfaces import GlobalPlanner, PlanningContext
 from conav.planning.classical import COST_UTILITY_OPTIONS, FrontierPlanner
 from conav.planning.registry import PLANNERS
-from conav.sim.navigability import NavGrid
+
+if TYPE_CHECKING:  # the registry imports this module wherever planners load: no simulator import then
+    from conav.sim.navigability import NavGrid
 
 #: world (N, 2) points -> true geodesic metres to the nearest goal view point (inf where unknown)
 GoalDistance = Callable[[NDArray[np.float64]], NDArray[np.float64]]
