@@ -1,6 +1,6 @@
 """The frontier oracle: an upper bound on what choosing frontiers well can buy, for evaluation only.
 
-Registered as ``oracle``. It plans like cost-utility (same geodesic costs on the team's map, same
+Registered as ``oracle``. It plans like greedy (same geodesic costs on the team's map, same
 de-confliction, keep bonus and fallbacks) but scores robot r for frontier f by the *true* remaining
 distance ``-(C(r, f) + D(f))``, with ``D(f)`` the geodesic distance (on the scene's navigability grid)
 from the frontier's target to the nearest goal view point of the episode. A planner that only sees the
@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 from conav.core.config import TeamConfig
 from conav.core.errors import InputError
 from conav.core.interfaces import GlobalPlanner, PlanningContext
-from conav.planning.classical import COST_UTILITY_OPTIONS, FrontierPlanner
+from conav.planning.classical import FrontierPlanner
 from conav.planning.registry import PLANNERS
 
 if TYPE_CHECKING:  # the registry imports this module wherever planners load: no simulator import then
@@ -34,6 +34,8 @@ GoalDistance = Callable[[NDArray[np.float64]], NDArray[np.float64]]
 #: a frontier whose true distance is unknown (its target off the navigability grid) counts as this
 #: many metres farther than the farthest known one
 UNKNOWN_EXTRA_M = 5.0
+#: the options every frontier planner reads
+ORACLE_OPTIONS = frozenset({"keep_bonus", "field_scale"})
 
 
 def goal_distance_from(navgrid: NavGrid, view_points_xy: NDArray[np.float64]) -> GoalDistance:
@@ -61,11 +63,11 @@ class OracleFrontierPlanner(FrontierPlanner):
 
     def __init__(self, config: TeamConfig) -> None:
         super().__init__(config)
-        unknown = sorted(set(config.planner.options) - COST_UTILITY_OPTIONS)
+        unknown = sorted(set(config.planner.options) - ORACLE_OPTIONS)
         if unknown:
             raise InputError(
                 f"planner.options: {', '.join(unknown)} not an option of the oracle planner "
-                f"(options: {', '.join(sorted(COST_UTILITY_OPTIONS))})"
+                f"(options: {', '.join(sorted(ORACLE_OPTIONS))})"
             )
         self._goal_distance: GoalDistance | None = None
 
