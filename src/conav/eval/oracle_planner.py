@@ -13,7 +13,6 @@ It reads the episode's truth, so it lives in ``eval`` and gets that truth from `
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
@@ -43,16 +42,8 @@ def goal_distance_from(navgrid: NavGrid, view_points_xy: NDArray[np.float64]) ->
     field = navgrid.distance_field(view_points_xy)
 
     def distance(xy: NDArray[np.float64]) -> NDArray[np.float64]:
-        out = np.full(len(xy), math.inf)
-        for i, (x, y) in enumerate(np.asarray(xy, dtype=np.float64).reshape(-1, 2)):
-            v = navgrid.field_value(field, float(x), float(y))
-            if not math.isfinite(v):
-                rc = navgrid.snap_cell(float(x), float(y), 0.5)
-                if rc is not None:
-                    cx, cy = navgrid.geometry.cell_to_world(*rc)
-                    v = float(field[rc]) + math.hypot(float(cx) - x, float(cy) - y)
-            out[i] = v
-        return out
+        pts = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+        return np.array([navgrid.snapped_field_value(field, float(x), float(y)) for x, y in pts])
 
     return distance
 

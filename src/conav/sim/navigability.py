@@ -322,6 +322,19 @@ class NavGrid:
                     weight += wgt
         return total / weight if weight > 0 else float(field[rc])
 
+    def snapped_field_value(
+        self, field: NDArray[np.float64], x: float, y: float, max_dist: float = 0.5
+    ) -> float:
+        """``field_value`` at (x, y); a point on an unreachable cell is first snapped onto the nearest
+        navigable cell within ``max_dist`` (m), adding the snap distance (inf when there is none)."""
+        v = self.field_value(field, x, y)
+        if not math.isfinite(v):
+            rc = self.snap_cell(x, y, max_dist)
+            if rc is not None:
+                cx, cy = self.geometry.cell_to_world(*rc)
+                v = float(field[rc]) + math.hypot(float(cx) - x, float(cy) - y)
+        return v
+
     def distance_to_set(self, xy: ArrayLike, targets_xy: ArrayLike) -> float:
         """Geodesic metres from ``xy`` to the nearest target; inf when none is reachable (never NaN).
 
@@ -348,14 +361,7 @@ class NavGrid:
                     if best <= float(eu.min()) + 1e-12:
                         return best
                     break
-        field = self.distance_field(t)
-        x, y = float(p[0]), float(p[1])
-        v = self.field_value(field, x, y)
-        if not math.isfinite(v):
-            rc = self.snap_cell(x, y, 0.5)
-            if rc is not None:
-                cx, cy = self.geometry.cell_to_world(*rc)
-                v = float(field[rc]) + math.hypot(float(cx) - x, float(cy) - y)
+        v = self.snapped_field_value(self.distance_field(t), float(p[0]), float(p[1]))
         # no path is shorter than the straight line (the FMM may undershoot it by a fraction)
         return max(min(best, v), float(eu.min()))
 
