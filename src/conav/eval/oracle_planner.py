@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 from conav.core.config import TeamConfig
 from conav.core.errors import InputError
 from conav.core.interfaces import GlobalPlanner, PlanningContext
-from conav.planning.classical import FrontierPlanner
+from conav.planning.classical import FRONTIER_OPTIONS, FrontierPlanner, check_options
 from conav.planning.registry import PLANNERS
 
 if TYPE_CHECKING:  # the registry imports this module wherever planners load: no simulator import then
@@ -33,8 +33,6 @@ GoalDistance = Callable[[NDArray[np.float64]], NDArray[np.float64]]
 #: a frontier whose true distance is unknown (its target off the navigability grid) counts as this
 #: many metres farther than the farthest known one
 UNKNOWN_EXTRA_M = 5.0
-#: the options every frontier planner reads
-ORACLE_OPTIONS = frozenset({"keep_bonus", "field_scale"})
 
 
 def goal_distance_from(navgrid: NavGrid, view_points_xy: NDArray[np.float64]) -> GoalDistance:
@@ -54,12 +52,7 @@ class OracleFrontierPlanner(FrontierPlanner):
 
     def __init__(self, config: TeamConfig) -> None:
         super().__init__(config)
-        unknown = sorted(set(config.planner.options) - ORACLE_OPTIONS)
-        if unknown:
-            raise InputError(
-                f"planner.options: {', '.join(unknown)} not an option of the oracle planner "
-                f"(options: {', '.join(sorted(ORACLE_OPTIONS))})"
-            )
+        check_options(config, FRONTIER_OPTIONS, "oracle")
         self._goal_distance: GoalDistance | None = None
 
     def set_goal_distance(self, distance: GoalDistance) -> None:

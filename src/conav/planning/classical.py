@@ -76,15 +76,26 @@ from conav.planning.goal_sampling import (
 from conav.planning.random_sampling import RandomPlanner
 from conav.planning.registry import PLANNERS
 
-#: the planner options that cost-utility planning reads (``keep_bonus`` and ``field_scale`` for every
-#: classical planner, ``cu_utility`` for cost-utility and the planners built on it)
-COST_UTILITY_OPTIONS = frozenset({"keep_bonus", "field_scale", "cu_utility"})
+#: the planner options every frontier planner reads
+FRONTIER_OPTIONS = frozenset({"keep_bonus", "field_scale"})
+#: and those that cost-utility planning reads (``cu_utility`` for cost-utility and the planners on it)
+COST_UTILITY_OPTIONS = FRONTIER_OPTIONS | {"cu_utility"}
 #: a stuck robot is not sent back to a frontier within this distance (m) of the goal it was stuck on
 STUCK_AVOID_RADIUS = 0.5
 #: fallback goals are drawn at least this far (m) beyond the local policy's goal radius
 SAMPLE_MARGIN = 0.2
 #: a frontier whose target lies this close (m) to a robot's previous goal counts as that same goal
 KEEP_RADIUS = 0.75
+
+
+def check_options(config: TeamConfig, allowed: frozenset[str], planner: str) -> None:
+    """An error naming every ``planner.options`` key the planner does not read, and those it does."""
+    unknown = sorted(set(config.planner.options) - allowed)
+    if unknown:
+        raise InputError(
+            f"planner.options: {', '.join(unknown)} not an option of the {planner} planner "
+            f"(options: {', '.join(sorted(allowed))})"
+        )
 
 
 # --------------------------------------------------------------------------- assignment
@@ -413,6 +424,7 @@ __all__ = [
     "SAMPLE_MIN_SEPARATION",
     "SAMPLE_MIN_TRAVEL",
     "assign_by_scores",
+    "check_options",
     "fallback_summary",
     "field_scale",
     "frontier_costs",

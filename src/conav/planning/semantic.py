@@ -48,7 +48,7 @@ from numpy.typing import NDArray
 from conav.core.config import TeamConfig
 from conav.core.errors import InputError
 from conav.core.interfaces import Assignment, Frontier, GlobalPlanner, MapSnapshot, PlanningContext
-from conav.planning.classical import COST_UTILITY_OPTIONS, CostUtilityPlanner, greedy_pairs
+from conav.planning.classical import COST_UTILITY_OPTIONS, CostUtilityPlanner, check_options, greedy_pairs
 from conav.planning.embed_worker import EmbeddingProcess
 from conav.planning.registry import PLANNERS
 from conav.planning.semantic_rooms import room_evidence, unexplored_fraction
@@ -369,12 +369,7 @@ class SemanticPlanner(CostUtilityPlanner):
                 "planner.options: semantic_weight, semantic_radius_m, length_weight, room_weight, "
                 "gain_weight, gain_radius_m, spread_m and spread_radius_m must be numbers"
             ) from None
-        unknown = sorted(set(opts) - SEMANTIC_OPTIONS)
-        if unknown:
-            raise InputError(
-                f"planner.options: {', '.join(unknown)} not an option of the semantic planner "
-                f"(options: {', '.join(sorted(SEMANTIC_OPTIONS))})"
-            )
+        check_options(config, SEMANTIC_OPTIONS, "semantic")
         for key, value in (("semantic_radius_m", self.radius_m), ("gain_radius_m", self.gain_radius_m)):
             if value <= 0:
                 raise InputError(f"planner.options.{key}: must be positive, got {value}")
