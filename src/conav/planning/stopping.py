@@ -172,11 +172,12 @@ def choose_stop_goal(
     centre = _centre_cell(target, cells, geo)
     starts = np.stack([cr, cc], axis=1)
     # the sight line must cross known free space: unknown cells may hide a wall
-    opaque = obstacle | ~snapshot.explored[r0:r1, c0:c1]
+    unknown = ~snapshot.explored[r0:r1, c0:c1]
+    opaque = obstacle | unknown
     d_all = near[cr, cc]
     lo, hi = PREFERRED_DISTANCE
     extra_all = BAND_WEIGHT * (np.maximum(0.0, lo - d_all) + np.maximum(0.0, d_all - hi))
-    extra_all += UNKNOWN_PENALTY * ~snapshot.explored[cr + r0, cc + c0]
+    extra_all += UNKNOWN_PENALTY * unknown[cr, cc]
     extra_all += edge_on_cost(cells, np.stack([cr + r0, cc + c0], axis=1), res)
     open_r = radius_cells(OPEN_RADIUS_M, res)
     fields = []
@@ -194,10 +195,9 @@ def choose_stop_goal(
         # plant: lower than the camera) may be looked over
         overlooked = np.zeros(len(starts), dtype=np.float64)
         if tier == "clear":
-            sees = line_of_sight(opaque, inflate(obj, OBJECT_TOLERANCE_CELLS), starts, end)
+            sees = line_of_sight(opaque, own, starts, end)
             if over is not None:
                 top, cam, aim = over
-                unknown = ~snapshot.explored[r0:r1, c0:c1]
                 above = line_of_sight_over(obstacle, top, unknown, own, starts, end, cam, aim) & ~sees
                 overlooked[above] = (
                     LOW_OVERLOOK_WEIGHT * res * overlooked_length(obstacle, own, starts[above], end)
