@@ -10,7 +10,9 @@ hash; where they differ it names the settings whose defaults changed since the f
 The MkDocs build expands ``<!-- results-table: NAME -->`` markers through ``scripts/mkdocs_hooks.py``;
 ``python scripts/results_tables.py NAME`` prints a table, ``--list`` the tables, and
 ``meta RESULTS --command "..."`` writes the meta file of a new results file (run it with the code that
-made the file).
+made the file). The README is not built by MkDocs: its tables sit between ``<!-- results-table: NAME -->``
+and ``<!-- /results-table -->``, and ``--write README.md`` re-makes them (``--check`` fails when one is
+stale; the suite checks it).
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import re
 import subprocess
 import sys
 from collections.abc import Mapping, Sequence
@@ -29,6 +32,7 @@ from conav.core.errors import InputError
 from conav.eval.plot_data import DEFAULT_VARIANT, VARIANT_FIELD, variant_label
 from conav.eval.results import is_error, read_results
 from conav.eval.settings import effective_settings, settings_hash
+from conav.eval.stats import paired_difference
 from conav.eval.tables import summarize
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -37,10 +41,17 @@ RESULTS = ROOT / "results"
 
 @dataclasses.dataclass(frozen=True)
 class TableSpec:
-    file: str  # under results/
-    kind: str  # "planners" (Table I) or "variants" (one row per variant and planner)
+    file: str  # under results/; ``a.jsonl+b.jsonl`` joins several files (each with its own meta)
+    #: "planners" (Table I), "variants" (one row per variant and planner) or "compare" (paired
+    #: differences of each planner to ``baseline`` on shared episodes, with the share of the oracle's gain)
+    kind: str
     #: variant label (plot_data.variant_label) -> the name the table shows
     names: tuple[tuple[str, str], ...] = ()
+    baseline: str = "greedy"
+
+    @property
+    def files(self) -> tuple[str, ...]:
+        return tuple(self.file.split("+"))
 
 
 TABLES: dict[str, TableSpec] = {
@@ -119,6 +130,38 @@ def variants_table(records: Sequence[Mapping[str, Any]], names: Mapping[str, str
     return "\n".join(lines)
 
 
+def compare_table(records: Sequence[Mapping[str, Any]], baseline: str) -> str:
+    """Every planner against ``baseline`` on the episodes both ran (``conav compare``), per team size:
+    the paired SR and SPL differences with 95 % intervals, and the SPL difference as a share of the
+    frontier oracle's own paired gain over the baseline (where the file has oracle runs)."""
+    ok = [r for r in records if not is_error(r)]
+    planners = list(dict.fromkeys(str(r["planner"]) for r in ok))
+    teams = sorted({int(r["robots"]) for r in ok})
+    lines = [
+        f"| planner − {baseline} | robots | paired episodes | SR diff [95 % CI] | SPL diff [95 % CI] "
+        "| SPL better / worse | share of the oracle's SPL gain |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for robots in teams:
+        team = [r for r in ok if int(r["robots"]) == robots]
+        names = {str(r["planner"]) for r in team}
+        if baseline not in names:
+            continue
+        gain = paired_difference(team, "oracle", baseline, robots)["spl_diff"] if "oracle" in names else None
+        for name in planners:
+            if name == baseline or name not in names:
+                continue
+            d = paired_difference(team, name, baseline, robots)
+            sr, spl = d["sr_diff_ci"], d["spl_diff_ci"]
+            share = f"{d['spl_diff'] / gain:+.0%}" if gain is not None and gain > 0 else "–"
+            lines.append(
+                f"| {name} | {robots} | {d['episodes']} | {d['sr_diff']:+.3f} [{sr[0]:+.3f}, {sr[1]:+.3f}] | "
+                f"{d['spl_diff']:+.3f} [{spl[0]:+.3f}, {spl[1]:+.3f}] | {d['a_better']} / {d['b_better']} | "
+                f"{share} |"
+            )
+    return "\n".join(lines)
+
+
 def _config_of(record: Mapping[str, Any]) -> TeamConfig:
     cfg = TeamConfig()
     cfg.planner.name = str(record.get("planner"))
@@ -189,37 +232,59 @@ def _changed_defaults(then: Mapping[str, Any], now: Mapping[str, Any], limit: in
     return diffs
 
 
-def load(name: str) -> tuple[TableSpec, list[dict[str, Any]], dict[str, Any]]:
+def load(name: str) -> tuple[TableSpec, list[tuple[str, list[dict[str, Any]], dict[str, Any]]]]:
+    """The table's spec and, per results file, its name, lines and meta."""
     if name not in TABLES:
         raise InputError(f"unknown results table {name!r} (tables: {', '.join(TABLES)})")
     spec = TABLES[name]
-    path = RESULTS / spec.file
-    meta_path = path.with_suffix(".meta.json")
-    if not path.is_file() or not meta_path.is_file():
-        raise InputError(f"results table {name!r}: {path} or {meta_path.name} is missing")
-    return spec, read_results(path), json.loads(meta_path.read_text())
+    parts = []
+    for file in spec.files:
+        path = RESULTS / file
+        meta_path = path.with_suffix(".meta.json")
+        if not path.is_file() or not meta_path.is_file():
+            raise InputError(f"results table {name!r}: {path} or {meta_path.name} is missing")
+        parts.append((file, read_results(path), json.loads(meta_path.read_text())))
+    return spec, parts
+
+
+def table_body(spec: TableSpec, records: Sequence[Mapping[str, Any]]) -> str:
+    if spec.kind == "planners":
+        return planners_table(records)
+    if spec.kind == "compare":
+        return compare_table(records, spec.baseline)
+    return variants_table(records, dict(spec.names))
 
 
 def table_markdown(name: str) -> str:
-    """The table ``name`` with its provenance (command, commit) and the settings check."""
-    spec, records, meta = load(name)
-    body = planners_table(records) if spec.kind == "planners" else variants_table(records, dict(spec.names))
-    commands = meta["command"] if isinstance(meta["command"], list) else [meta["command"]]
-    code = "\n".join(commands)
-    return "\n".join(
-        [
-            f"Made from `results/{spec.file}` (commit `{str(meta['commit'])[:10]}`, "
-            f"{meta.get('date', '')}) by:",
+    """The table ``name`` with its provenance (command and commit per file) and the settings check."""
+    spec, parts = load(name)
+    out: list[str] = []
+    for file, records, meta in parts:
+        commands = meta["command"] if isinstance(meta["command"], list) else [meta["command"]]
+        out += [
+            f"Made from `results/{file}` (commit `{str(meta['commit'])[:10]}`, {meta.get('date', '')}) by:",
             "",
             "```",
-            code,
+            "\n".join(commands),
             "```",
             "",
             settings_check(records, meta),
             "",
-            body,
-            "",
         ]
+    records = [r for _, recs, _ in parts for r in recs]
+    return "\n".join([*out, table_body(spec, records), ""])
+
+
+#: a generated block in a Markdown file that MkDocs does not build (the README): the marker, the
+#: table as this script made it, and the closing marker; ``--write`` refreshes it, ``--check`` compares
+_BLOCK = re.compile(r"^<!-- results-table: ([a-z0-9-]+) -->\n(.*?)^<!-- /results-table -->$", re.M | re.S)
+
+
+def refresh_blocks(text: str) -> str:
+    """``text`` with every generated block re-made from its results files."""
+    return _BLOCK.sub(
+        lambda m: f"<!-- results-table: {m.group(1)} -->\n{table_markdown(m.group(1))}<!-- /results-table -->",
+        text,
     )
 
 
@@ -260,8 +325,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("results", nargs="?", help="with 'meta': the results file")
     parser.add_argument("--command", action="append", default=[], help="with 'meta': a command that made it")
     parser.add_argument("--list", action="store_true", help="list the tables")
+    parser.add_argument("--write", nargs="+", metavar="MD", help="re-make the generated blocks of these files")
+    parser.add_argument("--check", nargs="+", metavar="MD", help="exit 1 if a generated block is stale")
     args = parser.parse_args(argv)
     try:
+        if args.write or args.check:
+            stale = []
+            for md in map(Path, args.write or args.check):
+                text = md.read_text()
+                new = refresh_blocks(text)
+                if new != text:
+                    stale.append(str(md))
+                    if args.write:
+                        md.write_text(new)
+            verb = "rewrote" if args.write else "stale (run: python scripts/results_tables.py --write ...)"
+            if stale:
+                print(f"{verb}: {', '.join(stale)}")
+            return 1 if stale and args.check else 0
         if args.list or not args.name:
             for name, spec in TABLES.items():
                 print(f"{name}: results/{spec.file}")

@@ -198,9 +198,48 @@ def test_results_tables_are_made_from_their_files(tmp_path: Path, monkeypatch: p
 @pytest.mark.parametrize("name", sorted(results_tables.TABLES))
 def test_committed_results_tables_build_and_match_the_code(name: str) -> None:
     spec = results_tables.TABLES[name]
-    if not (results_tables.RESULTS / spec.file).is_file():
+    if not all((results_tables.RESULTS / f).is_file() for f in spec.files):
         pytest.skip(f"results/{spec.file} is not committed (its page marks the table as earlier)")
     text = results_tables.table_markdown(name)
     assert "Settings check:" in text
     marker = f"<!-- results-table: {name} -->"
-    assert any(marker in p.read_text() for p in DOCS.rglob("*.md")), f"no page shows {name}"
+    pages = [*DOCS.rglob("*.md"), DOCS.parent / "README.md"]
+    assert any(marker in p.read_text() for p in pages), f"no page shows {name}"
+
+
+def test_readme_results_blocks_are_made_by_the_script() -> None:
+    readme = DOCS.parent / "README.md"
+    text = readme.read_text()
+    assert results_tables.refresh_blocks(text) == text, (
+        "README.md: a results table is stale; run python scripts/results_tables.py --write README.md"
+    )
+
+
+def test_compare_table_pairs_episodes_and_states_the_oracle_share(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    cfg = TeamConfig()
+    lines = []
+    for i, (g, s, o) in enumerate([(0.5, 0.7, 0.9), (0.4, 0.4, 0.6), (0.6, 0.8, 0.8)]):
+        for planner, spl in (("greedy", g), ("semantic", s), ("oracle", o)):
+            cfg.planner.name = planner
+            lines.append(_record(cfg, episode_id=str(i), spl=spl))
+    cfg.planner.name = "semantic"
+    lines.append(_record(cfg, episode_id="9", spl=1.0))  # no greedy run of episode 9: not paired
+    (tmp_path / "c.jsonl").write_text("".join(json.dumps(r) + "\n" for r in lines))
+    meta = {"command": ["conav eval ..."], "commit": "0123456789abcdef", "date": "2026-12-18"}
+    (tmp_path / "c.meta.json").write_text(json.dumps(meta))
+    monkeypatch.setattr(results_tables, "RESULTS", tmp_path)
+    monkeypatch.setitem(results_tables.TABLES, "c", results_tables.TableSpec("c.jsonl", "compare"))
+    rows = {ln.split(" | ")[0]: ln for ln in results_tables.table_markdown("c").splitlines() if ln.startswith("| ")}
+    # semantic: +0.2, 0, +0.2 over greedy on the 3 shared episodes (mean +0.133); oracle gain +0.267
+    assert rows["| semantic"].startswith("| semantic | 2 | 3 | +0.000 ")
+    assert "| +0.133 [" in rows["| semantic"] and "| 2 / 0 | +50% |" in rows["| semantic"]
+    assert "| +100% |" in rows["| oracle"]
+
+    page = "x\n<!-- results-table: c -->\nold\n<!-- /results-table -->\ny\n"
+    made = results_tables.refresh_blocks(page)
+    assert made.startswith("x\n<!-- results-table: c -->\nMade from `results/c.jsonl`") and made.endswith(
+        "<!-- /results-table -->\ny\n"
+    )
+    assert results_tables.refresh_blocks(made) == made
