@@ -282,10 +282,11 @@ _BLOCK = re.compile(r"^<!-- results-table: ([a-z0-9-]+) -->\n(.*?)^<!-- /results
 
 def refresh_blocks(text: str) -> str:
     """``text`` with every generated block re-made from its results files."""
-    return _BLOCK.sub(
-        lambda m: f"<!-- results-table: {m.group(1)} -->\n{table_markdown(m.group(1))}<!-- /results-table -->",
-        text,
-    )
+
+    def block(m: re.Match[str]) -> str:
+        return f"<!-- results-table: {m.group(1)} -->\n{table_markdown(m.group(1))}<!-- /results-table -->"
+
+    return _BLOCK.sub(block, text)
 
 
 def write_meta(results: Path, commands: list[str]) -> Path:
@@ -325,7 +326,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("results", nargs="?", help="with 'meta': the results file")
     parser.add_argument("--command", action="append", default=[], help="with 'meta': a command that made it")
     parser.add_argument("--list", action="store_true", help="list the tables")
-    parser.add_argument("--write", nargs="+", metavar="MD", help="re-make the generated blocks of these files")
+    parser.add_argument("--write", nargs="+", metavar="MD", help="re-make the generated blocks of MD")
     parser.add_argument("--check", nargs="+", metavar="MD", help="exit 1 if a generated block is stale")
     args = parser.parse_args(argv)
     try:

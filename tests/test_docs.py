@@ -231,7 +231,8 @@ def test_compare_table_pairs_episodes_and_states_the_oracle_share(
     (tmp_path / "c.meta.json").write_text(json.dumps(meta))
     monkeypatch.setattr(results_tables, "RESULTS", tmp_path)
     monkeypatch.setitem(results_tables.TABLES, "c", results_tables.TableSpec("c.jsonl", "compare"))
-    rows = {ln.split(" | ")[0]: ln for ln in results_tables.table_markdown("c").splitlines() if ln.startswith("| ")}
+    text = results_tables.table_markdown("c")
+    rows = {ln.split(" | ")[0]: ln for ln in text.splitlines() if ln.startswith("| ")}
     # semantic: +0.2, 0, +0.2 over greedy on the 3 shared episodes (mean +0.133); oracle gain +0.267
     assert rows["| semantic"].startswith("| semantic | 2 | 3 | +0.000 ")
     assert "| +0.133 [" in rows["| semantic"] and "| 2 / 0 | +50% |" in rows["| semantic"]
