@@ -42,12 +42,15 @@ RESULTS = ROOT / "results"
 @dataclasses.dataclass(frozen=True)
 class TableSpec:
     file: str  # under results/; ``a.jsonl+b.jsonl`` joins several files (each with its own meta)
-    #: "planners" (Table I), "variants" (one row per variant and planner) or "compare" (paired
-    #: differences of each planner to ``baseline`` on shared episodes, with the share of the oracle's gain)
+    #: "planners" (Table I), "variants" (one row per variant and planner), "compare" (paired
+    #: differences of each planner to ``baseline`` on shared episodes, with the share of the oracle's
+    #: gain) or "variant-compare" (per planner, each variant against the variant named ``baseline``)
     kind: str
     #: variant label (plot_data.variant_label) -> the name the table shows
     names: tuple[tuple[str, str], ...] = ()
     baseline: str = "greedy"
+    #: only these planners' lines (all when empty)
+    planners: tuple[str, ...] = ()
 
     @property
     def files(self) -> tuple[str, ...]:
@@ -116,17 +119,54 @@ def variants_table(records: Sequence[Mapping[str, Any]], names: Mapping[str, str
     rows.sort(key=lambda r: order.index(r[VARIANT_FIELD]) if r[VARIANT_FIELD] in order else len(order))
     lines = [
         "| settings | planner | robots | episodes | SR | SPL | DTG (m) | SR 95 % CI | SPL 95 % CI "
-        "| failures |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| false stops | failures |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         v = r[VARIANT_FIELD]
         label = names.get(v, v)
         shown = f"{label} (`{v}`)" if label != v else f"`{v}`"
+        false_stops = (r.get("failures") or {}).get("false_stop", 0) / max(int(r["episodes"]), 1)
         lines.append(
             f"| {shown} | {r['planner']} | {r['robots']} | {r['episodes']} | {_fmt(r['sr'])} | "
-            f"{_fmt(r['spl'])} | {_fmt(r['dtg'])} | {_ci(r['sr_ci'])} | {_ci(r['spl_ci'])} | {_failures(r)} |"
+            f"{_fmt(r['spl'])} | {_fmt(r['dtg'])} | {_ci(r['sr_ci'])} | {_ci(r['spl_ci'])} | "
+            f"{false_stops:.1%} | {_failures(r)} |"
         )
+    return "\n".join(lines)
+
+
+def variant_compare_table(
+    records: Sequence[Mapping[str, Any]], names: Mapping[str, str], baseline: str
+) -> str:
+    """Per planner and team size, every variant against the variant ``baseline`` (a name of ``names``)
+    on the episodes both ran: paired SR and SPL differences with 95 % intervals (``conav compare``)."""
+    tagged = [
+        {**r, "planner": names.get(variant_label(r), variant_label(r)), "_planner": r["planner"]}
+        for r in records
+        if not is_error(r)
+    ]
+    lines = [
+        f"| planner | robots | settings − {baseline} | paired episodes | SR diff [95 % CI] "
+        "| SPL diff [95 % CI] |",
+        "|---|---|---|---|---|---|",
+    ]
+    for planner in dict.fromkeys(str(r["_planner"]) for r in tagged):
+        mine = [r for r in tagged if r["_planner"] == planner]
+        for robots in sorted({int(r["robots"]) for r in mine}):
+            team = [r for r in mine if int(r["robots"]) == robots]
+            shown = {str(r["planner"]) for r in team}
+            if baseline not in shown:
+                continue
+            for name in names.values():
+                if name == baseline or name not in shown:
+                    continue
+                d = paired_difference(team, name, baseline, robots)
+                sr, spl = d["sr_diff_ci"], d["spl_diff_ci"]
+                lines.append(
+                    f"| {planner} | {robots} | {name} | {d['episodes']} | "
+                    f"{d['sr_diff']:+.3f} [{sr[0]:+.3f}, {sr[1]:+.3f}] | "
+                    f"{d['spl_diff']:+.3f} [{spl[0]:+.3f}, {spl[1]:+.3f}] |"
+                )
     return "\n".join(lines)
 
 
@@ -248,10 +288,14 @@ def load(name: str) -> tuple[TableSpec, list[tuple[str, list[dict[str, Any]], di
 
 
 def table_body(spec: TableSpec, records: Sequence[Mapping[str, Any]]) -> str:
+    if spec.planners:
+        records = [r for r in records if r.get("planner") in spec.planners]
     if spec.kind == "planners":
         return planners_table(records)
     if spec.kind == "compare":
         return compare_table(records, spec.baseline)
+    if spec.kind == "variant-compare":
+        return variant_compare_table(records, dict(spec.names), spec.baseline)
     return variants_table(records, dict(spec.names))
 
 

@@ -244,3 +244,31 @@ def test_compare_table_pairs_episodes_and_states_the_oracle_share(
         "<!-- /results-table -->\ny\n"
     )
     assert results_tables.refresh_blocks(made) == made
+
+
+def test_variant_compare_table_pairs_each_variant_with_the_baseline_variant(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    on, off = TeamConfig(), TeamConfig()
+    on.planner.name = off.planner.name = "greedy"
+    off.verify.enabled = False
+    lines = [
+        _record(on, episode_id="0", spl=0.6),
+        _record(on, episode_id="1", success=0, spl=0.0, failure="target_rejected"),
+        _record(off, episode_id="0", spl=0.5),
+        _record(off, episode_id="1", success=0, spl=0.0, failure="false_stop"),
+        _record(off, episode_id="2", spl=0.9),  # no verified run of episode 2: not paired
+    ]
+    (tmp_path / "v.jsonl").write_text("".join(json.dumps(r) + "\n" for r in lines))
+    meta = {"command": ["conav eval ..."], "commit": "0123456789abcdef", "date": "2026-12-18"}
+    (tmp_path / "v.meta.json").write_text(json.dumps(meta))
+    monkeypatch.setattr(results_tables, "RESULTS", tmp_path)
+    names = (("defaults", "verified"), ("verify.enabled=false", "unverified"))
+    spec = results_tables.TableSpec("v.jsonl", "variant-compare", names, "unverified")
+    monkeypatch.setitem(results_tables.TABLES, "v", spec)
+    rows = [ln for ln in results_tables.table_markdown("v").splitlines() if ln.startswith("| greedy")]
+    assert rows == ["| greedy | 2 | verified | 2 | +0.000 [+0.000, +0.000] | +0.050 [+0.000, +0.100] |"]
+    monkeypatch.setitem(results_tables.TABLES, "v", results_tables.TableSpec("v.jsonl", "variants", names))
+    text = results_tables.table_markdown("v")
+    assert "| unverified (`verify.enabled=false`) | greedy | 2 | 3 |" in text
+    assert "| 33.3% | false_stop 1 |" in text
