@@ -5,7 +5,8 @@ Frames: the first ``--steps`` steps of one episode per house (2 robots, ground-t
 rendered without noise; each frame is also corrupted with the realistic preset's depth model
 (RealSense D455-like, seeded). For every frame and edge rule ("flying", the default, and "span", the
 earlier one) the script counts the sampled valid pixels the edge test drops, the points above the floor
-band the isolated-point test drops, and, on the noisy frames, the share of the flying pixels (valid
+band the isolated-point test drops, the front ghosts the free-space scan drops (points in front of a
+surface, ``map.outlier_front_share``), and, on the noisy frames, the share of the flying pixels (valid
 pixels whose noisy depth is more than 10 % off the clean one at a depth edge) that are dropped.
 
     python scripts/outlier_filter_cost.py --scenes procedural:100-104 --steps 40
@@ -20,7 +21,7 @@ import numpy as np
 
 from conav.core.config import TeamConfig, noise_preset
 from conav.eval.episode import scene_assets, start_episode
-from conav.mapping.freespace import edge_pixels, flying_pixels, isolated_points
+from conav.mapping.freespace import FreeSpaceCarver, edge_pixels, flying_pixels, isolated_points
 from conav.mapping.projection import FrameProjector
 from conav.mapping.voxels import VoxelLayout
 from conav.sim.datasets.sources import load_episodes
@@ -39,10 +40,27 @@ def frame_counts(obs, geometry, cfg: TeamConfig, depth: np.ndarray) -> dict[str,
         exclude = rule(sampled, m.outlier_edge_jump)
         out[f"edge_{name}"] = float(exclude.sum())
         frame = proj.project(depth, obs.pose, obs.camera_height, obs.camera_pitch, 0.0, exclude, sampled)
-        _, cell, layer = layout.locate(frame.x, frame.y, frame.z, m.max_height)
+        keep, cell, layer = layout.locate(frame.x, frame.y, frame.z, m.max_height)
         above = np.flatnonzero(layer >= layout.floor_layers)
         out[f"points_{name}"] = float(len(cell))
-        out[f"isolated_{name}"] = float(isolated_points(cell[above], geometry, m.outlier_min_points).sum())
+        lonely = isolated_points(cell[above], geometry, m.outlier_min_points)
+        out[f"isolated_{name}"] = float(lonely.sum())
+        ok = np.ones(len(keep), dtype=bool)
+        ok[above[lonely]] = False
+        carver = FreeSpaceCarver(obs.intrinsics, m.pixel_stride, cfg.sensor.max_depth, geometry.resolution)
+        _, ghosts = carver.scan(
+            geometry,
+            obs.pose,
+            obs.camera_height,
+            obs.camera_pitch,
+            frame.pixels[keep][ok],
+            frame.x[keep][ok],
+            frame.y[keep][ok],
+            layer[ok] >= layout.floor_layers,
+            m.obstacle_min_height,
+            m.outlier_front_share,
+        )
+        out[f"ghosts_{name}"] = float(0 if ghosts is None else ghosts.sum())
     return out
 
 
@@ -84,10 +102,11 @@ def main() -> None:
     report = {}
     for kind, t in totals.items():
         for name in RULES:
-            removed = t[f"edge_{name}"] + t[f"isolated_{name}"]
+            removed = t[f"edge_{name}"] + t[f"isolated_{name}"] + t[f"ghosts_{name}"]
             report[f"{kind}_{name}"] = {
                 "edge_share": round(t[f"edge_{name}"] / t["valid"], 5),
                 "isolated_share": round(t[f"isolated_{name}"] / t["valid"], 5),
+                "front_ghost_share": round(t[f"ghosts_{name}"] / t["valid"], 5),
                 "removed_share": round(removed / t["valid"], 5),
             }
     for name in RULES:

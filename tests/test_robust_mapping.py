@@ -6,10 +6,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
 from conav.core.config import FrontierConfig, MapConfig
 from conav.core.geometry import MapGeometry
 from conav.core.types import Pose
+from conav.mapping.freespace import MIN_HIT_WEIGHT, range_weighted_hits
 from conav.mapping.frontiers import extract_frontiers
 from conav.mapping.team_map import TeamMap
 from mapping_frames import K_DEFAULT, Box, Room, observation, render
@@ -94,16 +96,21 @@ def test_seen_through_cells_are_explored_floor_despite_holes() -> None:
     assert with_holes <= without * 1.1 + 5
 
 
-def test_outlier_filter_drops_isolated_points_and_flying_pixels() -> None:
+@pytest.mark.parametrize("edges", ["flying", "span"])
+def test_outlier_filter_drops_isolated_points_and_flying_pixels(edges: str) -> None:
     depth, _, _ = render(ROOM, POSE, PITCH)
     noisy = depth.copy()
-    # three isolated points and a vertical streak of flying pixels between the floor and the wall
+    # three isolated points and a vertical streak of flying pixels between the camera and the wall
     for v, u in ((230, 100), (250, 500), (220, 320)):
         noisy[v, u] = noisy[v, u] * 0.6
     col = slice(400, 402)
-    noisy[180:300, col] = noisy[180:300, col] * np.linspace(0.5, 0.95, 120, dtype=np.float32)[:, None]
+    if edges == "span":  # "span" drops every pixel at a depth edge, even a smooth streak
+        noisy[180:300, col] = noisy[180:300, col] * np.linspace(0.5, 0.95, 120, dtype=np.float32)[:, None]
+    else:  # flying pixels as a sensor makes them: random mixtures of the two depths, no two alike
+        mix = np.random.default_rng(3).uniform(0.5, 0.95, (120, 2)).astype(np.float32)
+        noisy[180:300, col] = noisy[180:300, col] * mix
     plain = TeamMap(GEO, MapConfig(free_space_evidence=False), 1)
-    filt = TeamMap(GEO, MapConfig(free_space_evidence=False, outlier_filter=True), 1)
+    filt = TeamMap(GEO, MapConfig(free_space_evidence=False, outlier_filter=True, outlier_edges=edges), 1)
     clean = TeamMap(GEO, MapConfig(free_space_evidence=False), 1)
     for tm, d in ((plain, noisy), (filt, noisy), (clean, depth)):
         tm.update(observation(d, pitch=PITCH), [], "chair")
@@ -149,3 +156,53 @@ def test_bumps_in_space_seen_free_need_to_repeat() -> None:
         old.update(observation(clean, pitch=PITCH), [], "chair")
     old.mark_collision(ahead, 0.18, 0.25)
     assert old.obstacle[r, c]
+
+
+def test_depth_noise_in_front_of_a_wall_is_no_obstacle_with_the_filter() -> None:
+    depth, _, _ = render(ROOM, POSE, PITCH)
+    # a thin spray: 5 % of the wall's pixels (3 m away) come back 4.5 cm short, into the cell in front
+    spray = (np.random.default_rng(5).random(depth.shape) < 0.05) & (depth > 2.5)
+    noisy = np.where(spray, depth * np.float32(0.985), depth).astype(np.float32)
+    maps = {}
+    for share in (0.0, 0.1):
+        cfg = MapConfig(outlier_filter=True, outlier_front_share=share, outlier_edges="flying")
+        tm = TeamMap(GEO, cfg, 1)
+        tm.update(observation(noisy, pitch=PITCH), [], "chair")
+        maps[share] = tm
+    r0, c0 = cell(2.97, -0.4)
+    r1, c1 = cell(2.99, 0.4)
+    front = (slice(min(r0, r1), max(r0, r1) + 1), slice(c0, c1 + 1))
+    thick, thin = int(maps[0.0].obstacle[front].sum()), int(maps[0.1].obstacle[front].sum())
+    assert thick >= 10, thick  # without the rule the spray thickens the wall
+    assert thin <= thick // 5, (thin, thick)
+    for tm in maps.values():
+        assert tm.obstacle[cell(3.0, 0.0)]  # the wall itself stays
+
+
+def test_far_hits_weigh_less_than_near_ones() -> None:
+    cells = np.array([7, 5, 5, 7], dtype=np.int64)
+    x = np.array([3.0, 1.0, 3.0, 6.0])
+    y = np.zeros(4)
+    unique, weights = range_weighted_hits(cells, x, y, Pose(0.0, 0.0, 0.0), 1.5)
+    assert unique.tolist() == [5, 7]
+    assert weights.tolist() == pytest.approx([1.0, 0.25])  # each cell by its nearest point
+    far = range_weighted_hits(np.array([9]), np.array([20.0]), np.zeros(1), Pose(0.0, 0.0, 0.0), 1.5)[1]
+    assert far.tolist() == pytest.approx([MIN_HIT_WEIGHT])
+    assert range_weighted_hits(cells, x, y, Pose(0.0, 0.0, 0.0), 0.0)[1].tolist() == [1.0, 1.0]
+    # with the filter a far hit does not flip a cell that misses made free
+    cfg = MapConfig(outlier_filter=True)
+    tm = TeamMap(GEO, cfg, 1)
+    flat = np.array([GEO.cols * 10 + 10])
+    none = np.empty(0, np.int64)
+
+    def frame(hits: np.ndarray, free: np.ndarray, weights: np.ndarray | None = None) -> None:
+        tm._order += 1  # as update() counts frames
+        tm._evidence(hits, free, weights)
+
+    for _ in range(3):
+        frame(none, flat)
+    assert tm.logodds[flat[0]] == pytest.approx(3 * cfg.logodds_miss)
+    frame(flat, none, np.array([0.25], np.float32))
+    assert not tm.obstacle.reshape(-1)[flat[0]]
+    frame(flat, none)  # without weights (the filter off) any hit makes an obstacle
+    assert tm.obstacle.reshape(-1)[flat[0]]

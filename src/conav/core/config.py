@@ -83,7 +83,19 @@ class MapConfig:
     #: which pixels at depth edges the filter drops: "span" (any pixel whose neighbourhood spans the jump:
     #: both sides of every edge, real structure included) or "flying" (only pixels that no neighbour within
     #: the jump supports: flying pixels between two surfaces; on noise-free frames it drops almost nothing)
-    outlier_edges: str = field(default="span", metadata={"choices": ("span", "flying")})
+    outlier_edges: str = field(default="flying", metadata={"choices": ("span", "flying")})
+    #: with the filter and free-space evidence (robust mapping of noisy depth and poses):
+    #: points in a cell of the virtual scan that hold fewer than this share of the points of a cell up
+    #: to 15 cm behind it on the same ray are depth noise in front of a surface, not obstacles, and the
+    #: ray carves through them (0 = off)
+    outlier_front_share: float = 0.2
+    #: ... free-space carving stops this far (m) before a ray's first return (0.1 without the filter)
+    outlier_carve_margin: float = 0.0
+    #: ... a frame's hit in a cell weighs (outlier_hit_range / r)^2, at least 0.2, when the cell's
+    #: nearest point is r > outlier_hit_range metres away (depth noise grows as r^2, a yaw error's
+    #: offset as r); 0 = full weight at any range. A hit no longer flips a cell that misses made free
+    #: (the cell is an obstacle while its log-odds is positive)
+    outlier_hit_range: float = 1.0
     #: a target object needs this many supporting points (cells) before it counts as found
     target_min_cells: int = 4
     #: ... and this many frames that saw it

@@ -14,7 +14,12 @@ Outliers (``MapConfig.outlier_filter``): flying pixels are dropped before back-p
 more than ``outlier_edge_jump`` of its depth (both sides of every depth edge, real structure included),
 with "flying" only the edge pixels that their 4 neighbours do not support (``flying_pixels``); and
 points above the floor band with fewer than ``outlier_min_points`` points of the frame in the 3 x 3
-cells around them (a radius filter on the 5 cm grid) are dropped after it.
+cells around them (a radius filter on the 5 cm grid) are dropped after it. With free-space evidence the
+filter also makes the occupancy evidence robust to depth and pose noise, which otherwise thickens every
+wall by a cell or two and walls off free floor: front ghosts (the near tail of a surface's depth noise,
+``FreeSpaceCarver.scan``) are no hits and are carved through, carving reaches the first real return
+(``outlier_carve_margin``), and a hit weighs less the farther its cell (``range_weighted_hits``), so
+that near views, which place walls best, outweigh far ones.
 
 Both cost O(points of the frame) plus O(bins x range / resolution), independent of the map's size.
 """
@@ -34,6 +39,11 @@ from conav.core.types import CameraIntrinsics, Pose
 BIN_DEG = 0.5
 #: cells closer than this (metres) to a bin's bound stay untouched (depth noise, cell rounding)
 CARVE_MARGIN = 0.1
+#: range cells behind a (bin, range cell) that a front ghost is compared with: 3 cells (15 cm) from
+#: ``GHOST_RANGE`` metres on, fewer nearer (as the square of the range: none within 2.3 m, where depth
+#: noise is far below a cell)
+GHOST_DEPTH = 3
+GHOST_RANGE = 4.0
 _CROSS = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
 _BOX = np.ones((3, 3), np.float32)
 
@@ -91,9 +101,38 @@ class FreeSpaceCarver:
         ``pixels`` are the sampled-pixel indices of the frame's points (world ``x``, ``y``), and
         ``above_floor`` says which points lie above the floor band.
         """
+        return self.scan(
+            geometry, pose, camera_height, pitch, pixels, x, y, above_floor, obstacle_min_height
+        )[0]
+
+    def scan(
+        self,
+        geometry: MapGeometry,
+        pose: Pose,
+        camera_height: float,
+        pitch: float,
+        pixels: NDArray[np.intp],
+        x: NDArray[np.floating],
+        y: NDArray[np.floating],
+        above_floor: NDArray[np.bool_],
+        obstacle_min_height: float,
+        front_share: float = 0.0,
+        margin: float = CARVE_MARGIN,
+    ) -> tuple[NDArray[np.int64], NDArray[np.bool_] | None]:
+        """(free cells as :meth:`free_cells`, which points are front ghosts, or None when
+        ``front_share`` is 0).
+
+        Front ghosts: points above the floor band in a (bin, range cell) of the virtual scan that holds
+        fewer than ``front_share`` times the points of a range cell up to ``GHOST_DEPTH`` behind it in
+        the same bin (fewer cells at short range, see ``GHOST_RANGE``): the near tail of a surface's
+        depth noise (a wall seen at 4 m with a few cm of noise puts a thin spray of points one or two
+        cells in front of it). They are no obstacle
+        evidence, and the bin is carved up to ``margin`` before its first range cell that is not a
+        ghost.
+        """
         offset, centres, lowest = self._pitch_tables(pitch)
         if lowest >= 0 or len(pixels) == 0:
-            return np.empty(0, dtype=np.int64)
+            return np.empty(0, dtype=np.int64), (np.zeros(len(pixels), bool) if front_share > 0 else None)
         res, n_r, nb = self.resolution, self._n_r, self.bins
         size = nb * n_r
         # (bin, range cell) histogram of floor points, and of points above the floor band (+ size)
@@ -103,17 +142,32 @@ class FreeSpaceCarver:
         np.minimum(key, n_r - 1, out=key)
         key += offset[pixels]
         np.add(key, size, out=key, where=above_floor)
-        hist = np.bincount(key, minlength=2 * size).reshape(2, nb, n_r) > 0
+        counts = np.bincount(key, minlength=2 * size).reshape(2, nb, n_r)
+        ghosts = None
+        if front_share > 0:
+            above = counts[1]
+            behind = np.zeros_like(above)
+            # the window behind a cell grows as depth noise does, with the square of the range
+            r_cells = (np.arange(n_r) + 0.5) * res
+            window = np.floor(GHOST_DEPTH * (r_cells / GHOST_RANGE) ** 2).astype(np.int64)
+            for k in range(1, GHOST_DEPTH + 1):
+                reach = (window[:-k] >= k)[None, :]
+                np.maximum(behind[:, :-k], np.where(reach, above[:, k:], 0), out=behind[:, :-k])
+            ghost_cell = (above > 0) & (above < front_share * behind)
+            counts[1][ghost_cell] = 0
+            ghosts = np.zeros(len(key), dtype=bool)
+            ghosts[above_floor] = ghost_cell.reshape(-1)[key[above_floor] - size]
+        hist = counts > 0
         floor, hit = hist[0], hist[1]
         has_hit = hit.any(axis=1)
         first_hit = np.argmax(hit, axis=1) * res
         last_floor = (n_r - np.argmax(floor[:, ::-1], axis=1)) * res
-        bound = np.where(has_hit, first_hit, np.where(floor.any(axis=1), last_floor, 0.0)) - CARVE_MARGIN
+        bound = np.where(has_hit, first_hit, np.where(floor.any(axis=1), last_floor, 0.0)) - margin
         # nearer than this the lowest ray is still above obstacle height: that floor is not seen
         start = max(camera_height - obstacle_min_height, 0.0) / math.tan(-lowest)
         far = float(bound.max())
         if far <= start:
-            return np.empty(0, dtype=np.int64)
+            return np.empty(0, dtype=np.int64), ghosts
         s = np.arange(start, far + 1e-9, res)
         ang = centres + pose.yaw
         ok = s[None, :] <= bound[:, None]
@@ -122,7 +176,7 @@ class FreeSpaceCarver:
         ys = pose.y + np.sin(ang)[bi] * s[si]
         rows, cols = geometry.world_to_cell(xs, ys)
         inside = geometry.inside(rows, cols)
-        return np.asarray(rows[inside] * geometry.cols + cols[inside], dtype=np.int64)
+        return np.asarray(rows[inside] * geometry.cols + cols[inside], dtype=np.int64), ghosts
 
 
 def edge_pixels(sampled_depth: NDArray[np.float32], jump: float) -> NDArray[np.bool_]:
@@ -170,3 +224,28 @@ def isolated_points(cells: NDArray[np.int64], geometry: MapGeometry, min_points:
     counts = np.bincount(local, minlength=h * w).astype(np.float32).reshape(h, w)
     support = cv2.filter2D(counts, -1, _BOX, borderType=cv2.BORDER_CONSTANT)
     return np.asarray(support.reshape(-1)[local] < min_points - 0.5, dtype=bool)
+
+
+#: the least weight of a far hit (``range_weighted_hits``): far walls are still mapped
+MIN_HIT_WEIGHT = 0.2
+
+
+def range_weighted_hits(
+    cells: NDArray[np.int64], x: NDArray[np.floating], y: NDArray[np.floating], pose: Pose, hit_range: float
+) -> tuple[NDArray[np.int64], NDArray[np.float32]]:
+    """The unique cells of a frame's obstacle points and each one's hit weight: ``(hit_range / r)^2``
+    (at most 1, at least ``MIN_HIT_WEIGHT``) for the cell's nearest point at range ``r``. Far points
+    carry depth noise growing as r^2 and a yaw error's offset growing as r, so a far view of a wall
+    weighs less than a near one (``hit_range`` 0: every hit weighs 1)."""
+    if len(cells) == 0:
+        return np.empty(0, dtype=np.int64), np.empty(0, dtype=np.float32)
+    if hit_range <= 0:
+        unique = np.unique(cells)
+        return unique, np.ones(len(unique), dtype=np.float32)
+    r = np.hypot(np.asarray(x, np.float64) - pose.x, np.asarray(y, np.float64) - pose.y)
+    order = np.lexsort((r, cells))  # by cell, nearest point first
+    cs = cells[order]
+    first = np.flatnonzero(np.r_[True, cs[1:] != cs[:-1]])
+    nearest = np.maximum(r[order][first], 1e-3)
+    weights = np.clip((hit_range / nearest) ** 2, MIN_HIT_WEIGHT, 1.0).astype(np.float32)
+    return cs[first], weights

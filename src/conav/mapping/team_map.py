@@ -42,7 +42,14 @@ from conav.core.config import MapConfig
 from conav.core.geometry import MapGeometry
 from conav.core.interfaces import MapSnapshot, TargetObject
 from conav.core.types import GOAL_CATEGORIES, CameraIntrinsics, Detection, Observation, Pose
-from conav.mapping.freespace import FreeSpaceCarver, edge_pixels, flying_pixels, isolated_points
+from conav.mapping.freespace import (
+    CARVE_MARGIN,
+    FreeSpaceCarver,
+    edge_pixels,
+    flying_pixels,
+    isolated_points,
+    range_weighted_hits,
+)
 from conav.mapping.projection import FrameProjector
 from conav.mapping.targets import EvidenceSettings, TargetAccumulator
 from conav.mapping.voxels import VoxelLayout, VoxelMap
@@ -173,19 +180,30 @@ class TeamMap:
         if cfg.free_space_evidence:
             if cfg.obstacle_min_hits > 1:
                 band &= upd.hits_before >= cfg.obstacle_min_hits - 1
-            hits = cell[band]
-            free = self._carver(obs.intrinsics).free_cells(
+            fx = frame.x if len(keep) == len(frame.x) else frame.x[keep]
+            fy = frame.y if len(keep) == len(frame.y) else frame.y[keep]
+            robust = cfg.outlier_filter
+            free, ghosts = self._carver(obs.intrinsics).scan(
                 self.geometry,
                 pose,
                 obs.camera_height,
                 obs.camera_pitch,
                 pix,
-                frame.x if len(keep) == len(frame.x) else frame.x[keep],
-                frame.y if len(keep) == len(frame.y) else frame.y[keep],
+                fx,
+                fy,
                 layer >= lay.floor_layers,
                 cfg.obstacle_min_height,
+                cfg.outlier_front_share if robust else 0.0,
+                cfg.outlier_carve_margin if robust else CARVE_MARGIN,
             )
-            self._evidence(hits, free)
+            if ghosts is not None:
+                band &= ~ghosts
+            if robust:
+                near = cfg.outlier_hit_range
+                hits, weights = range_weighted_hits(cell[band], fx[band], fy[band], pose, near)
+                self._evidence(hits, free, weights)
+            else:
+                self._evidence(cell[band], free)
         else:
             reach = upd.hits_before == cfg.obstacle_min_hits - 1
             self.obstacle.reshape(-1)[cell[np.flatnonzero(reach & band)]] = True
@@ -210,17 +228,22 @@ class TeamMap:
             self._carvers[intrinsics] = carver
         return carver
 
-    def _evidence(self, hits: NDArray[np.int64], free: NDArray[np.int64]) -> None:
+    def _evidence(
+        self, hits: NDArray[np.int64], free: NDArray[np.int64], weights: NDArray[np.float32] | None = None
+    ) -> None:
         """One frame's occupancy evidence: a hit per cell with band points, a miss per cell seen through
-        (cells hit by the same frame excepted). Duplicated cells count once."""
+        (cells hit by the same frame excepted). Duplicated cells count once. Without ``weights`` a hit
+        makes the cell an obstacle; with them (one per cell of ``hits``, unique cells) a hit adds
+        ``logodds_hit * weight`` and the cell is an obstacle while its log-odds is positive."""
         cfg = self.config
         L = self.logodds
-        L[hits] = np.minimum(L[hits] + np.float32(cfg.logodds_hit), np.float32(cfg.logodds_max))
+        gain = np.float32(cfg.logodds_hit) if weights is None else np.float32(cfg.logodds_hit) * weights
+        L[hits] = np.minimum(L[hits] + gain, np.float32(cfg.logodds_max))
         self._hit_stamp[hits] = self._order
         free = free[self._hit_stamp[free] != self._order]
         L[free] = np.maximum(L[free] + np.float32(cfg.logodds_miss), np.float32(cfg.logodds_min))
         ob = self.obstacle.reshape(-1)
-        ob[hits] = True
+        ob[hits] = True if weights is None else L[hits] > 0
         ob[free] = L[free] > 0
         self.explored.reshape(-1)[free] = True
         self.floor.reshape(-1)[free] = True
