@@ -181,7 +181,7 @@ def test_process_workers_that_never_finish_anything_stop_the_run() -> None:
         list(run_tasks(tasks(10), dies_always, backend="process", workers=1, retries=0, progress=False))
 
 
-WORKER_TASK = '''
+WORKER_TASK = """
 import os, time
 from pathlib import Path
 
@@ -189,9 +189,9 @@ def sleeper(task):
     Path(task["dir"], f"worker-{os.getpid()}").write_text("running")
     time.sleep(120)
     return {"episode_id": str(task["i"])}
-'''
+"""
 
-DRIVER = '''
+DRIVER = """
 import sys
 from conav.eval.parallel import run_tasks
 from killed_tasks import sleeper
@@ -199,7 +199,7 @@ if __name__ == "__main__":
     tasks = [{"i": i, "dir": sys.argv[1]} for i in range(4)]
     for _ in run_tasks(tasks, sleeper, backend="process", workers=2, progress=False):
         pass
-'''
+"""
 
 
 def _alive(pid: int) -> bool:
