@@ -57,7 +57,26 @@ class TableSpec:
         return tuple(self.file.split("+"))
 
 
+_VERIFY_NAMES = (
+    (DEFAULT_VARIANT, "oracle, verification (default)"),
+    ("verify.enabled=false", "oracle, no verification"),
+    ("perception.profile=realistic", "realistic, verification"),
+    ("perception.profile=realistic, verify.enabled=false", "realistic, no verification"),
+)
+_VERIFY_PLANNERS = ("greedy", "cost_utility", "semantic")
+_VERIFY_LARGE = (
+    "planners19_large150.jsonl+verify21_large150_oracle_off.jsonl+verify21_large150_realistic_on.jsonl"
+)
+
 TABLES: dict[str, TableSpec] = {
+    "procthor-planners": TableSpec("planners19_procthor150.jsonl", "planners"),
+    "procthor-compare": TableSpec("planners19_procthor150.jsonl", "compare"),
+    "large-planners": TableSpec("planners19_large150.jsonl", "planners"),
+    "large-compare": TableSpec("planners19_large150.jsonl", "compare"),
+    "verify-large": TableSpec(_VERIFY_LARGE, "variants", _VERIFY_NAMES, planners=_VERIFY_PLANNERS),
+    "verify-large-compare": TableSpec(
+        _VERIFY_LARGE, "variant-compare", _VERIFY_NAMES, "oracle, no verification", _VERIFY_PLANNERS
+    ),
     "small-quick": TableSpec("small_quick.jsonl", "planners"),
     "small-houses": TableSpec("small_houses.jsonl", "planners"),
     "small-perception": TableSpec(
