@@ -318,12 +318,20 @@ def table_body(spec: TableSpec, records: Sequence[Mapping[str, Any]]) -> str:
     return variants_table(records, dict(spec.names))
 
 
-def table_markdown(name: str) -> str:
-    """The table ``name`` with its provenance (command and commit per file) and the settings check."""
+def table_markdown(name: str, compact: bool = False) -> str:
+    """The table ``name`` with its provenance (command and commit per file) and the settings check;
+    ``compact``: one line per file (for the README)."""
     spec, parts = load(name)
     out: list[str] = []
     for file, records, meta in parts:
         commands = meta["command"] if isinstance(meta["command"], list) else [meta["command"]]
+        if compact:
+            made = "; ".join(f"`{c}`" for c in commands)
+            out.append(
+                f"Made from `results/{file}` (commit `{str(meta['commit'])[:10]}`) by {made}. "
+                f"{settings_check(records, meta)}"
+            )
+            continue
         out += [
             f"Made from `results/{file}` (commit `{str(meta['commit'])[:10]}`, {meta.get('date', '')}) by:",
             "",
@@ -335,6 +343,8 @@ def table_markdown(name: str) -> str:
             "",
         ]
     records = [r for _, recs, _ in parts for r in recs]
+    if compact:
+        return "\n".join(["\n\n".join(out), "", table_body(spec, records), ""])
     return "\n".join([*out, table_body(spec, records), ""])
 
 
@@ -347,7 +357,8 @@ def refresh_blocks(text: str) -> str:
     """``text`` with every generated block re-made from its results files."""
 
     def block(m: re.Match[str]) -> str:
-        return f"<!-- results-table: {m.group(1)} -->\n{table_markdown(m.group(1))}<!-- /results-table -->"
+        made = table_markdown(m.group(1), compact=True)
+        return f"<!-- results-table: {m.group(1)} -->\n{made}<!-- /results-table -->"
 
     return _BLOCK.sub(block, text)
 
