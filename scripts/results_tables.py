@@ -73,6 +73,8 @@ TABLES: dict[str, TableSpec] = {
     "procthor-compare": TableSpec("planners19_procthor150.jsonl", "compare"),
     "large-planners": TableSpec("planners19_large150.jsonl", "planners"),
     "large-compare": TableSpec("planners19_large150.jsonl", "compare"),
+    "plan-planners": TableSpec("planners19_plan.jsonl", "planners"),
+    "plan-compare": TableSpec("planners19_plan.jsonl", "compare"),
     "verify-large": TableSpec(_VERIFY_LARGE, "variants", _VERIFY_NAMES, planners=_VERIFY_PLANNERS),
     "verify-large-compare": TableSpec(
         _VERIFY_LARGE, "variant-compare", _VERIFY_NAMES, "oracle, no verification", _VERIFY_PLANNERS
