@@ -68,11 +68,17 @@ _VERIFY_LARGE = (
     "planners19_large150.jsonl+verify21_large150_oracle_off.jsonl+verify21_large150_realistic_on.jsonl"
 )
 
+_VERIFY_SMALL = "+".join(f"verify21_small150_{v}.jsonl" for v in ("oracle_on", "oracle_off", "realistic_on"))
+
 TABLES: dict[str, TableSpec] = {
     "procthor-planners": TableSpec("planners19_procthor150.jsonl", "planners"),
     "procthor-compare": TableSpec("planners19_procthor150.jsonl", "compare"),
     "large-planners": TableSpec("planners19_large150.jsonl", "planners"),
     "large-compare": TableSpec("planners19_large150.jsonl", "compare"),
+    "verify-small": TableSpec(_VERIFY_SMALL, "variants", _VERIFY_NAMES),
+    "verify-small-compare": TableSpec(
+        _VERIFY_SMALL, "variant-compare", _VERIFY_NAMES, "oracle, no verification"
+    ),
     "plan-planners": TableSpec("planners19_plan.jsonl", "planners"),
     "plan-compare": TableSpec("planners19_plan.jsonl", "compare"),
     "verify-large": TableSpec(_VERIFY_LARGE, "variants", _VERIFY_NAMES, planners=_VERIFY_PLANNERS),
