@@ -15,11 +15,13 @@ pixels whose noisy depth is more than 10 % off the clean one at a depth edge) th
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 
 import numpy as np
 
 from conav.core.config import TeamConfig, noise_preset
+from conav.core.types import CameraIntrinsics
 from conav.eval.episode import scene_assets, start_episode
 from conav.mapping.freespace import FreeSpaceCarver, edge_pixels, flying_pixels, isolated_points
 from conav.mapping.projection import FrameProjector
@@ -28,6 +30,14 @@ from conav.sim.datasets.sources import load_episodes
 from conav.sim.noise import DepthNoise
 
 RULES = {"flying": flying_pixels, "span": edge_pixels}
+
+
+@functools.lru_cache(maxsize=4)
+def _carver(
+    intrinsics: CameraIntrinsics, stride: int, max_range: float, resolution: float
+) -> FreeSpaceCarver:
+    """One carver per camera model (it caches its tables per pitch), as the team map keeps them."""
+    return FreeSpaceCarver(intrinsics, stride, max_range, resolution)
 
 
 def frame_counts(obs, geometry, cfg: TeamConfig, depth: np.ndarray) -> dict[str, float]:  # type: ignore[no-untyped-def]
@@ -47,7 +57,7 @@ def frame_counts(obs, geometry, cfg: TeamConfig, depth: np.ndarray) -> dict[str,
         out[f"isolated_{name}"] = float(lonely.sum())
         ok = np.ones(len(keep), dtype=bool)
         ok[above[lonely]] = False
-        carver = FreeSpaceCarver(obs.intrinsics, m.pixel_stride, cfg.sensor.max_depth, geometry.resolution)
+        carver = _carver(obs.intrinsics, m.pixel_stride, cfg.sensor.max_depth, geometry.resolution)
         _, ghosts = carver.scan(
             geometry,
             obs.pose,

@@ -162,6 +162,12 @@ def variants_table(records: Sequence[Mapping[str, Any]], names: Mapping[str, str
     return "\n".join(lines)
 
 
+def _diff(d: Mapping[str, Any], metric: str) -> str:
+    """``+0.012 [-0.003, +0.027]``: a paired difference of ``paired_difference`` with its interval."""
+    low, high = d[f"{metric}_diff_ci"]
+    return f"{d[f'{metric}_diff']:+.3f} [{low:+.3f}, {high:+.3f}]"
+
+
 def variant_compare_table(
     records: Sequence[Mapping[str, Any]], names: Mapping[str, str], baseline: str
 ) -> str:
@@ -188,12 +194,8 @@ def variant_compare_table(
                 if name == baseline or name not in shown:
                     continue
                 d = paired_difference(team, name, baseline, robots)
-                sr, spl = d["sr_diff_ci"], d["spl_diff_ci"]
-                lines.append(
-                    f"| {planner} | {robots} | {name} | {d['episodes']} | "
-                    f"{d['sr_diff']:+.3f} [{sr[0]:+.3f}, {sr[1]:+.3f}] | "
-                    f"{d['spl_diff']:+.3f} [{spl[0]:+.3f}, {spl[1]:+.3f}] |"
-                )
+                diffs = f"{_diff(d, 'sr')} | {_diff(d, 'spl')}"
+                lines.append(f"| {planner} | {robots} | {name} | {d['episodes']} | {diffs} |")
     return "\n".join(lines)
 
 
@@ -219,12 +221,10 @@ def compare_table(records: Sequence[Mapping[str, Any]], baseline: str) -> str:
             if name == baseline or name not in names:
                 continue
             d = paired_difference(team, name, baseline, robots)
-            sr, spl = d["sr_diff_ci"], d["spl_diff_ci"]
             share = f"{d['spl_diff'] / gain:+.0%}" if gain is not None and gain > 0 else "–"
             lines.append(
-                f"| {name} | {robots} | {d['episodes']} | {d['sr_diff']:+.3f} [{sr[0]:+.3f}, {sr[1]:+.3f}] | "
-                f"{d['spl_diff']:+.3f} [{spl[0]:+.3f}, {spl[1]:+.3f}] | {d['a_better']} / {d['b_better']} | "
-                f"{share} |"
+                f"| {name} | {robots} | {d['episodes']} | {_diff(d, 'sr')} | {_diff(d, 'spl')} | "
+                f"{d['a_better']} / {d['b_better']} | {share} |"
             )
     return "\n".join(lines)
 

@@ -64,6 +64,9 @@ class FreeSpaceCarver:
         self._half = half
         #: range cells per bin of the (bin, range) histogram
         self._n_r = int(math.ceil(max_range / resolution)) + 2
+        #: per range cell, how many cells behind it a front ghost is compared with (range^2 growth)
+        r_cells = (np.arange(self._n_r) + 0.5) * resolution
+        self._ghost_window = np.floor(GHOST_DEPTH * (r_cells / GHOST_RANGE) ** 2).astype(np.int64)
         self._by_pitch: dict[float, tuple[NDArray[np.int32], NDArray[np.float64], float]] = {}
 
     def _pitch_tables(self, pitch: float) -> tuple[NDArray[np.int32], NDArray[np.float64], float]:
@@ -84,27 +87,6 @@ class FreeSpaceCarver:
             self._by_pitch[key] = cached
         return cached
 
-    def free_cells(
-        self,
-        geometry: MapGeometry,
-        pose: Pose,
-        camera_height: float,
-        pitch: float,
-        pixels: NDArray[np.intp],
-        x: NDArray[np.floating],
-        y: NDArray[np.floating],
-        above_floor: NDArray[np.bool_],
-        obstacle_min_height: float,
-    ) -> NDArray[np.int64]:
-        """Flat cells seen free by one frame (duplicates possible).
-
-        ``pixels`` are the sampled-pixel indices of the frame's points (world ``x``, ``y``), and
-        ``above_floor`` says which points lie above the floor band.
-        """
-        return self.scan(
-            geometry, pose, camera_height, pitch, pixels, x, y, above_floor, obstacle_min_height
-        )[0]
-
     def scan(
         self,
         geometry: MapGeometry,
@@ -119,16 +101,18 @@ class FreeSpaceCarver:
         front_share: float = 0.0,
         margin: float = CARVE_MARGIN,
     ) -> tuple[NDArray[np.int64], NDArray[np.bool_] | None]:
-        """(free cells as :meth:`free_cells`, which points are front ghosts, or None when
-        ``front_share`` is 0).
+        """(flat cells seen free by one frame, duplicates possible; which points are front ghosts, or
+        None when ``front_share`` is 0).
+
+        ``pixels`` are the sampled-pixel indices of the frame's points (world ``x``, ``y``), and
+        ``above_floor`` says which points lie above the floor band.
 
         Front ghosts: points above the floor band in a (bin, range cell) of the virtual scan that holds
         fewer than ``front_share`` times the points of a range cell up to ``GHOST_DEPTH`` behind it in
         the same bin (fewer cells at short range, see ``GHOST_RANGE``): the near tail of a surface's
         depth noise (a wall seen at 4 m with a few cm of noise puts a thin spray of points one or two
-        cells in front of it). They are no obstacle
-        evidence, and the bin is carved up to ``margin`` before its first range cell that is not a
-        ghost.
+        cells in front of it). They are no obstacle evidence, and the bin is carved up to ``margin``
+        before its first range cell that is not a ghost.
         """
         offset, centres, lowest = self._pitch_tables(pitch)
         if lowest >= 0 or len(pixels) == 0:
@@ -147,9 +131,7 @@ class FreeSpaceCarver:
         if front_share > 0:
             above = counts[1]
             behind = np.zeros_like(above)
-            # the window behind a cell grows as depth noise does, with the square of the range
-            r_cells = (np.arange(n_r) + 0.5) * res
-            window = np.floor(GHOST_DEPTH * (r_cells / GHOST_RANGE) ** 2).astype(np.int64)
+            window = self._ghost_window
             for k in range(1, GHOST_DEPTH + 1):
                 reach = (window[:-k] >= k)[None, :]
                 np.maximum(behind[:, :-k], np.where(reach, above[:, k:], 0), out=behind[:, :-k])
