@@ -10,9 +10,9 @@ free-space evidence for the occupancy log-odds (a miss), and they are explored f
 (invalid pixels) between valid rays then leave no unknown gaps that would become frontiers.
 
 Outliers (``MapConfig.outlier_filter``): flying pixels are dropped before back-projection: with
-``outlier_edges`` "span" (default) every pixel whose 3 x 3 neighbourhood in the sampled image spans
+``outlier_edges`` "span" every pixel whose 3 x 3 neighbourhood in the sampled image spans
 more than ``outlier_edge_jump`` of its depth (both sides of every depth edge, real structure included),
-with "flying" only the edge pixels that their 4 neighbours do not support (``flying_pixels``); and
+with "flying" (default) only the edge pixels that their 4 neighbours do not support (``flying_pixels``); and
 points above the floor band with fewer than ``outlier_min_points`` points of the frame in the 3 x 3
 cells around them (a radius filter on the 5 cm grid) are dropped after it. With free-space evidence the
 filter also makes the occupancy evidence robust to depth and pose noise, which otherwise thickens every
