@@ -18,7 +18,7 @@ from conav.mapping.team_map import TeamMap
 from conav.perception.oracle import OracleDetector, instance_category_table
 from conav.perception.registry import make_detector
 from conav.planning.semantic import PriorRelatedness, frontier_evidence
-from conav.planning.semantic_rooms import room_evidence, unexplored_fraction
+from conav.planning.semantic_rooms import room_evidence, unexplored_fraction, unexplored_fractions
 from mapping_frames import K_DEFAULT, Box, InstanceImages, Room, observation, render
 
 PITCH = -math.radians(30)
@@ -114,6 +114,52 @@ def test_unexplored_fraction_prefers_open_unknown_to_pockets() -> None:
     assert g[0] > 0.3 and g[1] < 0.02
     obstacle[:, 121] = True  # a mapped wall right behind the frontier: little to gain
     assert unexplored_fraction(snap, [open_side], 2.5)[0] < 0.05
+
+
+def _reference_fraction(snap: MapSnapshot, f: Frontier, r: int) -> float:
+    """The fraction by its definition: label the disk's unknown cells (4-connected), keep the
+    components 8-adjacent to a frontier cell, count their cells."""
+    from scipy import ndimage
+
+    tr, tc = f.target_cell
+    yy, xx = np.mgrid[: snap.explored.shape[0], : snap.explored.shape[1]]
+    disk = (yy - tr) ** 2 + (xx - tc) ** 2 <= r * r
+    square = (np.abs(yy - tr) <= r) & (np.abs(xx - tc) <= r)
+    labels, _ = ndimage.label(~snap.explored & ~snap.obstacle & disk)
+    mark = np.zeros_like(disk)
+    for cr, cc in f.cells:
+        if square[cr, cc]:
+            mark[max(0, cr - 1) : cr + 2, max(0, cc - 1) : cc + 2] = True
+    touching = np.unique(labels[mark & (labels > 0)])
+    full_disk = (np.mgrid[-r : r + 1, -r : r + 1] ** 2).sum(0) <= r * r
+    return float(np.isin(labels, touching).sum()) / float(full_disk.sum())
+
+
+def test_unexplored_fractions_match_their_definition_at_every_radius() -> None:
+    """Random maps with walls that a small disk cuts but a large one joins, frontiers near the map's
+    edge: the flood fills at several radii give what labelling each disk gives."""
+    rng = np.random.default_rng(7)
+    geo = MapGeometry(0.0, 0.0, 0.05, 90, 110)
+    for trial in range(6):
+        explored = rng.random(geo.shape) < 0.35
+        obstacle = (rng.random(geo.shape) < 0.25) & ~explored
+        snap = MapSnapshot(
+            geo, obstacle, explored, explored.copy(), np.zeros((*geo.shape, 3), np.uint8),
+            np.full(geo.shape, -1, np.int16), (), known_bbox=(0, 90, 0, 110),
+        )  # fmt: skip
+        starts = [(45, 55), (2, 3), (88, 100)]
+        frontiers = [
+            _frontier([(min(89, r0 + i), min(109, c0 + (i * (trial + 1)) % 7)) for i in range(9)], k)
+            for k, (r0, c0) in enumerate(starts)
+        ]
+        radii = (0.3, 0.6, 1.5)
+        got = unexplored_fractions(snap, frontiers, radii)
+        for radius, row in zip(radii, got, strict=True):
+            r = max(1, round(radius / 0.05))
+            want = [_reference_fraction(snap, f, r) for f in frontiers]
+            assert row == pytest.approx(want, abs=1e-12)
+            assert row == pytest.approx(unexplored_fraction(snap, frontiers, radius), abs=0)
+        assert any(v > 0 for row in got for v in row)
 
 
 @cache

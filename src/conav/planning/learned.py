@@ -38,7 +38,7 @@ from conav.core.types import GOAL_CATEGORIES
 from conav.planning.classical import FRONTIER_OPTIONS, FrontierPlanner, check_options
 from conav.planning.registry import PLANNERS
 from conav.planning.semantic import PriorRelatedness, frontier_evidence
-from conav.planning.semantic_rooms import room_evidence, unexplored_fraction
+from conav.planning.semantic_rooms import room_evidence, unexplored_fractions
 
 #: per-frontier features, in the model's column order (``_rel``: minus the decision's mean)
 FEATURES = (
@@ -87,7 +87,7 @@ def frontier_features(ctx: PlanningContext, costs: NDArray[np.float64]) -> NDArr
         snap, frontiers, ctx.target_category, PriorRelatedness(), EVIDENCE_RADIUS_M, strengths
     )
     room = np.array([room_evidence(ctx.target_category, near)[0] for near in strengths])
-    g1, g, g5 = (unexplored_fraction(snap, frontiers, r) for r in GAIN_RADII_M)
+    g1, g, g5 = unexplored_fractions(snap, frontiers, GAIN_RADII_M)
     targets = np.array([f.target_xy for f in frontiers], dtype=np.float64)
     r0, _, c0, _ = snap.known_bbox or (0, 0, 0, 0)
     if snap.known_bbox is None:

@@ -119,28 +119,68 @@ def unexplored_fraction(
     snapshot: MapSnapshot, frontiers: Sequence[Frontier], radius_m: float
 ) -> NDArray[np.float64]:
     """Per frontier: the unknown cells within ``radius_m`` of its target connected to it (4-neighbours,
-    not through mapped obstacles), as a fraction of the disk's cells."""
+    not through mapped obstacles; touching means 8-adjacent to one of its cells inside the disk's
+    square), as a fraction of the disk's cells."""
+    return unexplored_fractions(snapshot, frontiers, (radius_m,))[0]
+
+
+#: a cell and its 8 neighbours (what a 3x3 dilation of a frontier cell covers)
+_AROUND = np.array([(dr, dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1)], dtype=np.int64)
+
+
+def unexplored_fractions(
+    snapshot: MapSnapshot, frontiers: Sequence[Frontier], radii_m: Sequence[float]
+) -> list[NDArray[np.float64]]:
+    """``unexplored_fraction`` at several radii, one array per radius. The unknown mask is cut once per
+    frontier, at the largest radius; each radius floods its own disk of it from the frontier (a
+    smaller disk can split what a larger one joins). A flood fill per touched component costs a
+    fraction of labelling the whole disk."""
     geo = snapshot.geometry
-    r = max(1, int(round(radius_m / geo.resolution)))
-    disk, disk_cells = _disk(r)
-    out = np.zeros(len(frontiers))
+    cells = [max(1, int(round(r_m / geo.resolution))) for r_m in radii_m]
+    out = [np.zeros(len(frontiers)) for _ in radii_m]
+    big = max(cells, default=0)
     rows, cols = geo.shape
     for j, f in enumerate(frontiers):
         tr, tc = f.target_cell
-        r0, r1, c0, c1 = tr - r, tr + r + 1, tc - r, tc + r + 1
-        a0, a1, b0, b1 = max(0, r0), min(rows, r1), max(0, c0), min(cols, c1)
-        unknown = ~snapshot.explored[a0:a1, b0:b1] & ~snapshot.obstacle[a0:a1, b0:b1]
-        d = disk[a0 - r0 : a1 - r0, b0 - c0 : b1 - c0]
-        if not unknown.any():
+        a0, a1 = max(0, tr - big), min(rows, tr + big + 1)
+        b0, b1 = max(0, tc - big), min(cols, tc + big + 1)
+        unknown_big = ~snapshot.explored[a0:a1, b0:b1] & ~snapshot.obstacle[a0:a1, b0:b1]
+        if not unknown_big.any():
             continue
-        _, labels = cv2.connectedComponents((unknown & d).view(np.uint8), connectivity=4)
-        h, w = unknown.shape
-        mark = np.zeros((h, w), dtype=np.uint8)
-        fr, fc = f.cells[:, 0] - a0, f.cells[:, 1] - b0
-        ok = (fr >= 0) & (fr < h) & (fc >= 0) & (fc < w)
-        mark[fr[ok], fc[ok]] = 1
-        grown = np.asarray(cv2.dilate(mark, np.ones((3, 3), np.uint8))) > 0
-        touching = np.unique(labels[grown & (labels > 0)])
-        if len(touching):
-            out[j] = float(np.bincount(labels.ravel())[touching].sum()) / disk_cells
+        for k, r in enumerate(cells):
+            out[k][j] = _flooded_share(f, unknown_big, (a0, b0), r, (rows, cols))
     return out
+
+
+def _flooded_share(
+    frontier: Frontier,
+    unknown_big: NDArray[np.bool_],
+    big_origin: tuple[int, int],
+    r: int,
+    shape: tuple[int, int],
+) -> float:
+    """The unknown cells of the disk of ``r`` cells around the frontier's target that connect to the
+    frontier, as a share of the disk; ``unknown_big`` is the unknown mask of a larger window whose
+    top-left cell is ``big_origin``."""
+    disk, disk_cells = _disk(r)
+    tr, tc = frontier.target_cell
+    r0, c0 = tr - r, tc - r
+    s0, s1 = max(0, r0), min(shape[0], tr + r + 1)
+    t0, t1 = max(0, c0), min(shape[1], tc + r + 1)
+    a0, b0 = big_origin
+    in_disk = disk[s0 - r0 : s1 - r0, t0 - c0 : t1 - c0]
+    paint = (unknown_big[s0 - a0 : s1 - a0, t0 - b0 : t1 - b0] & in_disk).view(np.uint8)
+    h, w = paint.shape
+    fc = frontier.cells
+    inside = fc[(fc[:, 0] >= s0) & (fc[:, 0] < s1) & (fc[:, 1] >= t0) & (fc[:, 1] < t1)]
+    around = (inside[:, None, :] + _AROUND[None, :, :]).reshape(-1, 2) - (s0, t0)
+    around = around[(around[:, 0] >= 0) & (around[:, 0] < h) & (around[:, 1] >= 0) & (around[:, 1] < w)]
+    seeds = around[:, 0] * w + around[:, 1]
+    flat = paint.reshape(-1)
+    area = 0
+    seeds = seeds[flat[seeds] == 1]
+    while len(seeds):  # one fill per component the frontier touches; drop the seeds it reached
+        seed = int(seeds[0])
+        area += int(cv2.floodFill(paint, None, (seed % w, seed // w), 2, flags=4)[0])
+        seeds = seeds[flat[seeds] == 1]
+    return area / disk_cells
