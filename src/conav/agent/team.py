@@ -108,11 +108,7 @@ class TeamAgent:
             floor_z=self.floor_z,
             footprint_radius=cfg.robot.radius,
             max_range=cfg.sensor.max_depth,
-            evidence=EvidenceSettings(
-                cfg.perception.score_threshold, cfg.verify.score_weight, cfg.verify.drop_belief
-            )
-            if cfg.verify.enabled
-            else None,
+            evidence=EvidenceSettings.from_config(cfg) if cfg.verify.enabled else None,
         )
         self.book = CandidateBook(cfg.verify)
         self._opinions = 0

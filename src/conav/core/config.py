@@ -133,6 +133,10 @@ class VerifyConfig:
     recheck_gain: float = 2.0
     #: weight of the detection score in a detection's evidence (1 = the realistic profile's score model)
     score_weight: float = 0.5
+    #: the detector's error rates for the evidence (a JSON file of ``scripts/calibrate_evidence.py``);
+    #: "" = the detector's shipped calibration (``mapping/calibrations/NAME.json``), else the realistic
+    #: profile's rates
+    rates: str = ""
     #: second opinion on the close-look crop: "" (none), "onnx", "yolo", "nanodet" or "vlm"
     verifier: str = field(default="", metadata={"choices": ("", "onnx", "yolo", "nanodet", "vlm")})
     #: evidence (log-odds) of the second opinion's yes / no, and its calls per episode at most

@@ -21,6 +21,11 @@ hardness of 0.75..1 (mean 0.875); a confusion strikes half the frames of a confu
 scores ``t + (1 - t) Beta(3, 1.5)``, false ones ``t + (1 - t) Beta(1.5, 3)``, whose likelihood ratio is
 ``(u / (1 - u)) ** 1.5`` at ``u = (s - t) / (1 - t)``. They were not fitted to any evaluation episode.
 
+A learned detector errs at its own rates: ``EvidenceRates`` holds them, ``REALISTIC_RATES`` are the
+profile's, and ``mapping/evidence_fit.py`` measures a detector's from rendered frames of training houses
+(``scripts/calibrate_evidence.py``); the measured rates of the bundled detectors ship beside this module
+(``calibrations/NAME.json``) and are used whenever that detector runs (``rates_for_detector``).
+
 "Saw it" is what the robot itself knows: the frame's points that fall into the candidate's 3D voxels
 (the voxels its earlier detections covered), so occlusion by anything in front (the point is then
 elsewhere) and the view angle (fewer pixels) are in the count; the distance is the points' median range.
@@ -28,53 +33,134 @@ elsewhere) and the view angle (fewer pixels) are in the count; the distance is t
 
 from __future__ import annotations
 
+import json
 import math
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-#: recall of a large object times the mean per-object hardness (0.9 * 0.875)
-P_MAX = 0.7875
-#: visible pixels at which recall is half of its maximum, and the logistic slope in log-pixels
-HALF_PIXELS = 1024.0
-SLOPE = 1.05
-#: recall falls this much per metre beyond DISTANCE_START_M, not below DISTANCE_FLOOR
-DISTANCE_START_M = 2.5
-DISTANCE_DROP_PER_M = 0.1
-DISTANCE_FLOOR = 0.6
-#: a look-alike is mislabelled as the target in this share of the frames that find it
-CONFUSED_SHARE = 0.5
-#: exponent of the score likelihood ratio (Beta(3, 1.5) against Beta(1.5, 3))
-SCORE_EXPONENT = 1.5
+from conav.core.errors import InputError
+
 #: scores are clipped to this range of u before the ratio (a score of exactly 1 is no proof)
 SCORE_U_RANGE = (0.1, 0.9)
 #: a detection adds at least this much (it is never evidence against)
 MIN_DETECTION_LLR = 0.05
 #: a frame whose detection probability is below this did not see the candidate well: no evidence
 MIN_SEEN_PROBABILITY = 0.2
+#: where the measured rates of the bundled detectors are kept
+CALIBRATION_DIR = Path(__file__).resolve().parent / "calibrations"
+RATES_FORMAT = "conav-evidence-rates/1"
 
 
-def detection_probability(pixels: NDArray[np.float64], distance: NDArray[np.float64]) -> NDArray[np.float64]:
+@dataclass(frozen=True)
+class EvidenceRates:
+    """How a detector errs, as the evidence needs it.
+
+    Recall of a target seen with ``px`` visible pixels at ``d`` metres:
+    ``p_max / (1 + exp(-(log px - log half_pixels) / slope)) * max(distance_floor, 1 - drop * (d - start)+)``.
+    A look-alike is labelled as the target in ``confused_share`` of the frames that would find a target
+    seen as well. Scores, as ``u = (s - t) / (1 - t)`` above the detector's threshold ``t``, follow
+    ``Beta(true_a, true_b)`` for the target and ``Beta(false_a, false_b)`` for anything else."""
+
+    p_max: float = 0.7875  # recall of a large object times the mean per-object hardness (0.9 * 0.875)
+    half_pixels: float = 1024.0
+    slope: float = 1.05
+    distance_start_m: float = 2.5
+    distance_drop_per_m: float = 0.1
+    distance_floor: float = 0.6
+    confused_share: float = 0.5
+    true_a: float = 3.0
+    true_b: float = 1.5
+    false_a: float = 1.5
+    false_b: float = 3.0
+
+    def to_json(self, provenance: dict[str, Any]) -> str:
+        return json.dumps({"format": RATES_FORMAT, "rates": asdict(self), **provenance}, indent=1) + "\n"
+
+
+#: the realistic detector profile's documented rates (the default for every detector not calibrated)
+REALISTIC_RATES = EvidenceRates()
+
+
+def load_rates(path: Path) -> EvidenceRates:
+    """Rates written by ``EvidenceRates.to_json``; a clear error naming the file and field otherwise."""
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise InputError(f"{path}: cannot read evidence rates ({exc})") from exc
+    if (
+        not isinstance(data, dict)
+        or data.get("format") != RATES_FORMAT
+        or not isinstance(data.get("rates"), dict)
+    ):
+        raise InputError(f"{path}: format: expected {RATES_FORMAT!r} with a 'rates' object")
+    known = {f.name for f in fields(EvidenceRates)}
+    rates = data["rates"]
+    for key, value in rates.items():
+        if key not in known:
+            raise InputError(f"{path}: rates.{key}: unknown field (known: {', '.join(sorted(known))})")
+        least = 0.0 if key in ("distance_start_m", "distance_drop_per_m") else math.ulp(0.0)
+        if not isinstance(value, (int, float)) or not math.isfinite(value) or value < least:
+            kind = "a number >= 0" if least == 0.0 else "a positive number"
+            raise InputError(f"{path}: rates.{key}: expected {kind}, got {value!r}")
+    out = EvidenceRates(**{k: float(v) for k, v in rates.items()})
+    if not 0 < out.p_max <= 1 or not 0 < out.confused_share <= 1 or not 0 < out.distance_floor <= 1:
+        raise InputError(f"{path}: rates.p_max, confused_share and distance_floor must lie in (0, 1]")
+    return out
+
+
+def rates_for_detector(name: str, path: str = "") -> EvidenceRates:
+    """The rates of detector ``name``: from ``path`` when given, else its shipped calibration, else the
+    realistic profile's (the oracle and the realistic oracle included)."""
+    if path:
+        return load_rates(Path(path))
+    shipped = CALIBRATION_DIR / f"{name}.json"
+    return load_rates(shipped) if shipped.is_file() else REALISTIC_RATES
+
+
+def detection_probability(
+    pixels: NDArray[np.float64], distance: NDArray[np.float64], rates: EvidenceRates = REALISTIC_RATES
+) -> NDArray[np.float64]:
     """Probability that the detector finds the target seen with ``pixels`` visible pixels at ``distance``."""
     px = np.maximum(np.asarray(pixels, dtype=np.float64), 1.0)
-    x = (np.log(px) - math.log(HALF_PIXELS)) / SLOPE
-    r = P_MAX / (1.0 + np.exp(-x))
-    drop = 1.0 - DISTANCE_DROP_PER_M * np.maximum(
-        0.0, np.asarray(distance, dtype=np.float64) - DISTANCE_START_M
+    x = (np.log(px) - math.log(rates.half_pixels)) / rates.slope
+    r = rates.p_max / (1.0 + np.exp(-x))
+    drop = 1.0 - rates.distance_drop_per_m * np.maximum(
+        0.0, np.asarray(distance, dtype=np.float64) - rates.distance_start_m
     )
-    return np.asarray(r * np.maximum(DISTANCE_FLOOR, drop), dtype=np.float64)
+    return np.asarray(r * np.maximum(rates.distance_floor, drop), dtype=np.float64)
 
 
-def detection_llr(scores: NDArray[np.float64], threshold: float, score_weight: float) -> NDArray[np.float64]:
+def score_llr(u: NDArray[np.float64], rates: EvidenceRates) -> NDArray[np.float64]:
+    """log Beta(true)(u) - log Beta(false)(u): what a score says about target against anything else."""
+    a1, b1, a0, b0 = rates.true_a, rates.true_b, rates.false_a, rates.false_b
+    if a1 == b0 and b1 == a0:  # mirrored Betas (the realistic profile's): (a1 - a0) log(u / (1 - u))
+        return np.asarray((a1 - a0) * np.log(u / (1.0 - u)), dtype=np.float64)
+    log_norm = (
+        math.lgamma(a1 + b1) - math.lgamma(a1) - math.lgamma(b1)
+        - (math.lgamma(a0 + b0) - math.lgamma(a0) - math.lgamma(b0))
+    )  # fmt: skip
+    return np.asarray((a1 - a0) * np.log(u) + (b1 - b0) * np.log1p(-u) + log_norm, dtype=np.float64)
+
+
+def detection_llr(
+    scores: NDArray[np.float64],
+    threshold: float,
+    score_weight: float,
+    rates: EvidenceRates = REALISTIC_RATES,
+) -> NDArray[np.float64]:
     """Evidence of detections with ``scores`` (detector threshold ``threshold``)."""
     s = np.asarray(scores, dtype=np.float64)
     u = np.clip((s - threshold) / max(1.0 - threshold, 1e-6), *SCORE_U_RANGE)
-    llr = -math.log(CONFUSED_SHARE) + score_weight * SCORE_EXPONENT * np.log(u / (1.0 - u))
+    llr = -math.log(rates.confused_share) + score_weight * score_llr(u, rates)
     return np.asarray(np.maximum(llr, MIN_DETECTION_LLR), dtype=np.float64)
 
 
-def miss_llr(p: NDArray[np.float64]) -> NDArray[np.float64]:
+def miss_llr(p: NDArray[np.float64], rates: EvidenceRates = REALISTIC_RATES) -> NDArray[np.float64]:
     """Evidence of frames that saw the candidate with detection probability ``p`` and did not detect it."""
     q = np.clip(np.asarray(p, dtype=np.float64), 0.0, 0.99)
-    llr = np.log((1.0 - q) / (1.0 - CONFUSED_SHARE * q))
+    llr = np.log((1.0 - q) / (1.0 - rates.confused_share * q))
     return np.asarray(np.where(q >= MIN_SEEN_PROBABILITY, llr, 0.0), dtype=np.float64)

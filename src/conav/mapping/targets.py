@@ -22,8 +22,16 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from conav.core.config import TeamConfig
 from conav.core.interfaces import TargetObject
-from conav.mapping.evidence import detection_llr, detection_probability, miss_llr
+from conav.mapping.evidence import (
+    REALISTIC_RATES,
+    EvidenceRates,
+    detection_llr,
+    detection_probability,
+    miss_llr,
+    rates_for_detector,
+)
 from conav.mapping.voxels import VoxelLayout
 
 #: clamps of the per-cell log-odds (bounded evidence can still change its mind)
@@ -36,12 +44,26 @@ DETECTED_SHARE = 0.25
 
 
 class EvidenceSettings:
-    """What the per-cell evidence needs: the detector's score threshold, the score weight, the drop level."""
+    """What the per-cell evidence needs: the detector's score threshold, the score weight, the drop level
+    and the detector's error rates."""
 
-    def __init__(self, score_threshold: float, score_weight: float, drop_belief: float) -> None:
+    def __init__(
+        self,
+        score_threshold: float,
+        score_weight: float,
+        drop_belief: float,
+        rates: EvidenceRates = REALISTIC_RATES,
+    ) -> None:
         self.score_threshold = float(score_threshold)
         self.score_weight = float(score_weight)
         self.drop_belief = float(drop_belief)
+        self.rates = rates
+
+    @classmethod
+    def from_config(cls, cfg: TeamConfig) -> EvidenceSettings:
+        """The settings of a team: its detector's threshold and rates, the ``verify`` section's weights."""
+        rates = rates_for_detector(cfg.perception.name, cfg.verify.rates)
+        return cls(cfg.perception.score_threshold, cfg.verify.score_weight, cfg.verify.drop_belief, rates)
 
 
 class TargetAccumulator:
@@ -147,14 +169,15 @@ class TargetAccumulator:
             best[per > 0] = np.maximum(best[per > 0], score)
             fresh = np.unique(cells[sel[hl == 0]])  # covered, in no candidate yet
             if len(fresh):
-                llr = float(detection_llr(np.array([score]), ev.score_threshold, ev.score_weight)[0])
+                score_arr = np.array([score])
+                llr = float(detection_llr(score_arr, ev.score_threshold, ev.score_weight, ev.rates)[0])
                 L[fresh] = np.clip(L[fresh] + np.float32(llr), LOGODDS_MIN, LOGODDS_MAX)
                 changed = True
         dist = np.bincount(lab[seen], weights=ranges[seen], minlength=k) / np.maximum(count, 1.0)
-        llr_k = miss_llr(detection_probability(count * pixels_per_point, dist))
+        llr_k = miss_llr(detection_probability(count * pixels_per_point, dist, ev.rates), ev.rates)
         detected = (hit_count > 0) & (hit_count >= DETECTED_SHARE * count)
         if detected.any():
-            llr_k[detected] = detection_llr(best[detected], ev.score_threshold, ev.score_weight)
+            llr_k[detected] = detection_llr(best[detected], ev.score_threshold, ev.score_weight, ev.rates)
         for j in np.flatnonzero(llr_k != 0.0):
             if j == 0:
                 continue
