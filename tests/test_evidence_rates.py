@@ -26,6 +26,7 @@ from conav.mapping.evidence_fit import CalibrationData, Sighting, fit_rates
 from conav.mapping.targets import EvidenceSettings
 
 GOALS = ("chair", "bed", "plant")
+BED_SHARE = 0.8
 
 
 def _planted(rates: EvidenceRates, n: int, rng: np.random.Generator) -> CalibrationData:
@@ -55,6 +56,13 @@ def _planted(rates: EvidenceRates, n: int, rng: np.random.Generator) -> Calibrat
         data.sightings.append(Sighting(obj, "sofa", px, d, frozenset({"chair"} if labelled else set())))
         if labelled:
             data.false_scores.append(0.3 + 0.7 * float(rng.beta(rates.false_a, rates.false_b)))
+    for j in range(n // 2):  # walls that the detector calls "bed" four times as often
+        px, d = float(rng.uniform(2000, 30000)), float(rng.uniform(1.0, 3.0))
+        p_wall = float(detection_probability(np.array([px]), np.array([d]), rates)[0]) * BED_SHARE
+        labelled = rng.random() < p_wall
+        data.sightings.append(
+            Sighting(f"wall{j % 10}", "wall", px, d, frozenset({"bed"} if labelled else set()))
+        )
     return data
 
 
@@ -68,7 +76,10 @@ def test_fit_recovers_the_rates_of_a_weak_detector() -> None:
     assert report.kept_default == []
     assert abs(got.p_max - 0.45) < 0.08
     assert 1500 < got.half_pixels < 6000
-    assert abs(got.confused_share - 0.2) < 0.07
+    shares = dict(got.confused_by_category)
+    assert abs(shares["chair"] - 0.2) < 0.07 and abs(shares["bed"] - BED_SHARE) < 0.12
+    assert got.for_category("bed").confused_share == shares["bed"]
+    assert got.for_category("toilet").confused_share == got.confused_share  # none measured: pooled
     # the fitted score model ranks like the planted one: high scores for the target, low ones against
     u = np.array([0.05, 0.5, 0.9])
     assert np.all(np.diff(detection_llr(0.3 + 0.7 * u, 0.3, 1.0, got)) > 0)
@@ -85,7 +96,9 @@ def test_fit_invents_nothing_from_too_few_frames() -> None:
 
 
 def test_rates_files_round_trip_and_bad_fields_are_named(tmp_path: Path) -> None:
-    rates = dataclasses.replace(REALISTIC_RATES, p_max=0.5, true_a=2.0, distance_drop_per_m=0.0)
+    rates = dataclasses.replace(
+        REALISTIC_RATES, p_max=0.5, true_a=2.0, distance_drop_per_m=0.0, confused_by_category=(("bed", 0.9),)
+    )
     good = tmp_path / "r.json"
     good.write_text(rates.to_json({"detector": "mine"}))
     assert load_rates(good) == rates
@@ -95,6 +108,7 @@ def test_rates_files_round_trip_and_bad_fields_are_named(tmp_path: Path) -> None
         ({"format": "conav-evidence-rates/1", "rates": {"p_maxx": 0.5}}, "rates.p_maxx"),
         ({"format": "conav-evidence-rates/1", "rates": {"slope": -1}}, "rates.slope"),
         ({"format": "conav-evidence-rates/1", "rates": {"p_max": 1.5}}, "p_max"),
+        ({"format": "conav-evidence-rates/1", "rates": {"confused_by_category": {"bed": 2}}}, "by_category"),
     ):
         bad.write_text(json.dumps(body))
         with pytest.raises(InputError, match=field):

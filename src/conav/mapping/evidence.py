@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -62,8 +62,10 @@ class EvidenceRates:
     Recall of a target seen with ``px`` visible pixels at ``d`` metres:
     ``p_max / (1 + exp(-(log px - log half_pixels) / slope)) * max(distance_floor, 1 - drop * (d - start)+)``.
     A look-alike is labelled as the target in ``confused_share`` of the frames that would find a target
-    seen as well. Scores, as ``u = (s - t) / (1 - t)`` above the detector's threshold ``t``, follow
-    ``Beta(true_a, true_b)`` for the target and ``Beta(false_a, false_b)`` for anything else."""
+    seen as well (``confused_by_category`` overrides it per target category: a detector may confuse
+    beds far more often than toilets). Scores, as ``u = (s - t) / (1 - t)`` above the detector's
+    threshold ``t``, follow ``Beta(true_a, true_b)`` for the target and ``Beta(false_a, false_b)`` for
+    anything else."""
 
     p_max: float = 0.7875  # recall of a large object times the mean per-object hardness (0.9 * 0.875)
     half_pixels: float = 1024.0
@@ -76,9 +78,19 @@ class EvidenceRates:
     true_b: float = 1.5
     false_a: float = 1.5
     false_b: float = 3.0
+    confused_by_category: tuple[tuple[str, float], ...] = ()
+
+    def for_category(self, category: str) -> EvidenceRates:
+        """The rates for target ``category`` (its own look-alike share where one was measured)."""
+        share = dict(self.confused_by_category).get(category)
+        if share is None:
+            return self
+        return replace(self, confused_share=share, confused_by_category=())
 
     def to_json(self, provenance: dict[str, Any]) -> str:
-        return json.dumps({"format": RATES_FORMAT, "rates": asdict(self), **provenance}, indent=1) + "\n"
+        rates: dict[str, Any] = asdict(self)
+        rates["confused_by_category"] = dict(self.confused_by_category)
+        return json.dumps({"format": RATES_FORMAT, "rates": rates, **provenance}, indent=1) + "\n"
 
 
 #: the realistic detector profile's documented rates (the default for every detector not calibrated)
@@ -98,7 +110,12 @@ def load_rates(path: Path) -> EvidenceRates:
     ):
         raise InputError(f"{path}: format: expected {RATES_FORMAT!r} with a 'rates' object")
     known = {f.name for f in fields(EvidenceRates)}
-    rates = data["rates"]
+    rates = dict(data["rates"])
+    by_category = rates.pop("confused_by_category", {})
+    if not isinstance(by_category, dict) or not all(
+        isinstance(v, (int, float)) and 0 < v <= 1 for v in by_category.values()
+    ):
+        raise InputError(f"{path}: rates.confused_by_category: expected {{category: share in (0, 1]}}")
     for key, value in rates.items():
         if key not in known:
             raise InputError(f"{path}: rates.{key}: unknown field (known: {', '.join(sorted(known))})")
@@ -106,7 +123,8 @@ def load_rates(path: Path) -> EvidenceRates:
         if not isinstance(value, (int, float)) or not math.isfinite(value) or value < least:
             kind = "a number >= 0" if least == 0.0 else "a positive number"
             raise InputError(f"{path}: rates.{key}: expected {kind}, got {value!r}")
-    out = EvidenceRates(**{k: float(v) for k, v in rates.items()})
+    shares = tuple(sorted((str(k), float(v)) for k, v in by_category.items()))
+    out = EvidenceRates(**{k: float(v) for k, v in rates.items()}, confused_by_category=shares)
     if not 0 < out.p_max <= 1 or not 0 < out.confused_share <= 1 or not 0 < out.distance_floor <= 1:
         raise InputError(f"{path}: rates.p_max, confused_share and distance_floor must lie in (0, 1]")
     return out

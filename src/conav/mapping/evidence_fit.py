@@ -8,7 +8,8 @@ the scores of the detections. The fit:
   ``slope`` and the drop per metre, on the goal-category objects (detected by their own category or not);
 - confusion: for the objects that some frame labelled as another goal category (the look-alikes), the
   frames that did so over the frames that would have found a target seen as well (the sum of the fitted
-  recall over the look-alike's frames);
+  recall over the look-alike's frames), pooled and per labelled category (where it has
+  ``MIN_CONFUSED_FRAMES``);
 - scores: a Beta by moments of ``u = (s - t) / (1 - t)`` for the detections on the right object and one for
   all others (wrong object or no object).
 
@@ -26,6 +27,8 @@ from conav.mapping.evidence import REALISTIC_RATES, EvidenceRates, detection_pro
 
 #: fewer samples than this leave a part of the rates at the realistic profile's value
 MIN_SAMPLES = 30
+#: a category gets a look-alike share of its own from this many look-alike frames labelled as it
+MIN_CONFUSED_FRAMES = 10
 P_MAX_GRID = np.linspace(0.05, 1.0, 39)
 HALF_PIXELS_GRID = np.geomspace(50.0, 20000.0, 36)
 SLOPE_GRID = np.array([0.5, 0.75, 1.05, 1.5, 2.0])
@@ -65,8 +68,8 @@ class FitReport:
     kept_default: list[str]
 
 
-def _recall_fit(pixels: np.ndarray, distance: np.ndarray, hit: np.ndarray) -> dict[str, float]:
-    best_ll, best = -np.inf, {}
+def _recall_fit(pixels: np.ndarray, distance: np.ndarray, hit: np.ndarray) -> EvidenceRates:
+    best_ll, best = -np.inf, REALISTIC_RATES
     for slope in SLOPE_GRID:
         for drop in DROP_GRID:
             # the recall for p_max = 1, one column per half_pixels; p_max scales it
@@ -82,12 +85,10 @@ def _recall_fit(pixels: np.ndarray, distance: np.ndarray, hit: np.ndarray) -> di
             i, j = np.unravel_index(int(np.argmax(ll)), ll.shape)
             if ll[i, j] > best_ll:
                 best_ll = float(ll[i, j])
-                best = {
-                    "p_max": float(P_MAX_GRID[i]),
-                    "half_pixels": float(HALF_PIXELS_GRID[j]),
-                    "slope": float(slope),
-                    "distance_drop_per_m": float(drop),
-                }
+                best = dataclasses.replace(
+                    _shape_rates(float(HALF_PIXELS_GRID[j]), float(slope), float(drop)),
+                    p_max=float(P_MAX_GRID[i]),
+                )
     return best
 
 
@@ -108,42 +109,51 @@ def _beta_moments(u: np.ndarray) -> tuple[float, float]:
 def fit_rates(data: CalibrationData) -> FitReport:
     """The rates that explain ``data`` best (see the module docstring)."""
     kept: list[str] = []
-    values: dict[str, float] = {}
     goals = set(data.goal_categories)
     targets = [s for s in data.sightings if s.category in goals]
     hit = np.array([s.category in s.labels for s in targets], dtype=bool)
+    rates = REALISTIC_RATES
     if len(targets) >= MIN_SAMPLES and hit.any():
-        values.update(
-            _recall_fit(np.array([s.pixels for s in targets]), np.array([s.distance for s in targets]), hit)
-        )
+        pixels = np.array([s.pixels for s in targets])
+        rates = _recall_fit(pixels, np.array([s.distance for s in targets]), hit)
     else:
         kept.append("recall")
-    rates = dataclasses.replace(REALISTIC_RATES, **values)
     confused: dict[tuple[str, str], int] = {}
     for s in data.sightings:
         for c in s.labels:
             if c != s.category:
                 confused[(s.object_id, c)] = confused.get((s.object_id, c), 0) + 1
-    expected = 0.0
-    for obj, _c in confused:
-        views = [s for s in data.sightings if s.object_id == obj]
-        expected += float(
-            detection_probability(
-                np.array([v.pixels for v in views]), np.array([v.distance for v in views]), rates
-            ).sum()
+    views: dict[str, list[Sighting]] = {}
+    for s in data.sightings:
+        views.setdefault(s.object_id, []).append(s)
+    labelled: dict[str, float] = {}
+    expected: dict[str, float] = {}
+    for (obj, c), n in confused.items():
+        v = views[obj]
+        p = detection_probability(np.array([x.pixels for x in v]), np.array([x.distance for x in v]), rates)
+        labelled[c] = labelled.get(c, 0.0) + n
+        expected[c] = expected.get(c, 0.0) + float(p.sum())
+    if confused and sum(expected.values()) > 0:
+        share = float(np.clip(sum(labelled.values()) / sum(expected.values()), 0.02, 1.0))
+        per_category = tuple(
+            (c, float(np.clip(labelled[c] / expected[c], 0.02, 1.0)))
+            for c in sorted(labelled)
+            if labelled[c] >= MIN_CONFUSED_FRAMES and expected[c] > 0
         )
-    if confused and expected > 0:
-        share = float(np.clip(sum(confused.values()) / expected, 0.02, 1.0))
-        rates = dataclasses.replace(rates, confused_share=share)
+        rates = dataclasses.replace(rates, confused_share=share, confused_by_category=per_category)
     else:
         kept.append("confused_share")
     span = max(1.0 - data.threshold, 1e-6)
-    for name, scores in (("true", data.true_scores), ("false", data.false_scores)):
-        if len(scores) >= MIN_SAMPLES:
-            a, b = _beta_moments((np.asarray(scores) - data.threshold) / span)
-            rates = dataclasses.replace(rates, **{f"{name}_a": a, f"{name}_b": b})
-        else:
-            kept.append(f"{name} scores")
+    if len(data.true_scores) >= MIN_SAMPLES:
+        a, b = _beta_moments((np.asarray(data.true_scores) - data.threshold) / span)
+        rates = dataclasses.replace(rates, true_a=a, true_b=b)
+    else:
+        kept.append("true scores")
+    if len(data.false_scores) >= MIN_SAMPLES:
+        a, b = _beta_moments((np.asarray(data.false_scores) - data.threshold) / span)
+        rates = dataclasses.replace(rates, false_a=a, false_b=b)
+    else:
+        kept.append("false scores")
     return FitReport(
         rates=rates,
         targets_seen=len(targets),

@@ -94,6 +94,7 @@ class TargetAccumulator:
         self._bbox: list[int] | None = None  # row0, row1, col0, col1 (inclusive-exclusive)
         self._objects: list[TargetObject] | None = []
         self.evidence_settings = evidence
+        self._rates = evidence.rates.for_category(category) if evidence is not None else REALISTIC_RATES
         #: per-cell log-odds of belonging to the target, and the object (index + 1) of each cell at the
         #: last ``objects`` (0 = none)
         self.logodds = np.zeros(n, dtype=np.float32) if evidence is not None else None
@@ -170,14 +171,14 @@ class TargetAccumulator:
             fresh = np.unique(cells[sel[hl == 0]])  # covered, in no candidate yet
             if len(fresh):
                 score_arr = np.array([score])
-                llr = float(detection_llr(score_arr, ev.score_threshold, ev.score_weight, ev.rates)[0])
+                llr = float(detection_llr(score_arr, ev.score_threshold, ev.score_weight, self._rates)[0])
                 L[fresh] = np.clip(L[fresh] + np.float32(llr), LOGODDS_MIN, LOGODDS_MAX)
                 changed = True
         dist = np.bincount(lab[seen], weights=ranges[seen], minlength=k) / np.maximum(count, 1.0)
-        llr_k = miss_llr(detection_probability(count * pixels_per_point, dist, ev.rates), ev.rates)
+        llr_k = miss_llr(detection_probability(count * pixels_per_point, dist, self._rates), self._rates)
         detected = (hit_count > 0) & (hit_count >= DETECTED_SHARE * count)
         if detected.any():
-            llr_k[detected] = detection_llr(best[detected], ev.score_threshold, ev.score_weight, ev.rates)
+            llr_k[detected] = detection_llr(best[detected], ev.score_threshold, ev.score_weight, self._rates)
         for j in np.flatnonzero(llr_k != 0.0):
             if j == 0:
                 continue
