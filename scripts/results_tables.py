@@ -68,7 +68,15 @@ _VERIFY_LARGE = (
     "planners19_large150.jsonl+verify21_large150_oracle_off.jsonl+verify21_large150_realistic_on.jsonl"
 )
 
-_VERIFY_SMALL = "+".join(f"verify21_small150_{v}.jsonl" for v in ("oracle_on", "oracle_off", "realistic_on"))
+_VERIFY_SMALL = "+".join(
+    f"verify21_small150_{v}{p}.jsonl"
+    for p in ("", "_cu_sem")
+    for v in ("oracle_on", "oracle_off", "realistic_on")
+)
+_NANODET = "perception.name=nanodet, perception.score_threshold=0.3"
+_NANODET_250 = f"max_steps=250, {_NANODET}"
+_TABLE1_SMALL = "tableI_small_filter_off.jsonl+tableI_small_filter_on.jsonl"
+_FILTER_NAMES = ((DEFAULT_VARIANT, "filter off (default)"), ("map.outlier_filter=true", "filter on"))
 
 TABLES: dict[str, TableSpec] = {
     "procthor-planners": TableSpec("planners19_procthor150.jsonl", "planners"),
@@ -86,24 +94,39 @@ TABLES: dict[str, TableSpec] = {
         _VERIFY_LARGE, "variant-compare", _VERIFY_NAMES, "oracle, no verification", _VERIFY_PLANNERS
     ),
     "small-quick": TableSpec("small_quick.jsonl", "planners"),
-    "small-houses": TableSpec("small_houses.jsonl", "planners"),
-    "small-perception": TableSpec(
-        "small_perception.jsonl",
+    "small-table1": TableSpec("tableI_small_filter_off.jsonl", "planners"),
+    "small-table1-filter": TableSpec(_TABLE1_SMALL, "variant-compare", _FILTER_NAMES, "filter off (default)"),
+    "ifc-planners": TableSpec("ifc21_fzk.jsonl", "planners"),
+    "ifc-compare": TableSpec("ifc21_fzk.jsonl", "compare"),
+    "furn-nanodet": TableSpec(
+        "furn21_nanodet_textured.jsonl+furn21_nanodet_primitive.jsonl",
         "variants",
         (
-            (DEFAULT_VARIANT, "oracle"),
-            ("perception.profile=realistic", "realistic"),
-            ("map.target_min_agreement=0.5, perception.profile=realistic", "realistic + agreement 0.5"),
+            (f"{_NANODET_250}, furniture=textured", "NanoDet, textured furniture"),
+            (_NANODET_250, "NanoDet, primitive furniture"),
+        ),
+    ),
+    "furn-nanodet15": TableSpec(
+        "furn21_oracle_textured15.jsonl+furn21_nanodet_textured15.jsonl",
+        "variants",
+        (
+            ("furniture=textured", "oracle, textured furniture"),
+            (f"{_NANODET}, furniture=textured", "NanoDet, textured furniture"),
         ),
     ),
     "small-noise": TableSpec(
-        "small_noise.jsonl",
+        "+".join(f"small_noise_{v}.jsonl" for v in ("none", "depth", "actuation", "odometry", "realistic")),
         "variants",
         (
             ("map.outlier_filter=true", "none"),
             ("map.outlier_filter=true, noise.depth.model=realsense, noise.preset=custom", "depth only"),
             ("map.outlier_filter=true, noise.actuation.model=locobot, noise.preset=custom", "actuation only"),
             ("map.outlier_filter=true, noise.localisation.mode=odometry, noise.preset=custom", "odometry"),
+            (
+                "map.outlier_filter=true, noise.actuation.model=locobot, noise.colour.enabled=true, "
+                "noise.depth.model=realsense, noise.localisation.mode=lidar, noise.preset=realistic",
+                "everything (--noise realistic)",
+            ),
         ),
     ),
 }
@@ -138,9 +161,19 @@ def planners_table(records: Sequence[Mapping[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def _scene_variant_label(record: Mapping[str, Any]) -> str:
+    """The settings' label, with the scene's options (``procedural:3#furniture=textured``) after it: a
+    scene option is a variant too."""
+    label = variant_label(record)
+    _, _, options = str(record.get("scene", "")).partition("#")
+    if not options:
+        return label
+    return options if label == DEFAULT_VARIANT else f"{label}, {options}"
+
+
 def variants_table(records: Sequence[Mapping[str, Any]], names: Mapping[str, str]) -> str:
     """One row per variant of the settings and planner (variants in the order of ``names``)."""
-    tagged = [{**r, VARIANT_FIELD: variant_label(r)} for r in records]
+    tagged = [{**r, VARIANT_FIELD: _scene_variant_label(r)} for r in records]
     rows = summarize(tagged, by=("planner", "robots", VARIANT_FIELD))
     order = list(names)
     rows.sort(key=lambda r: order.index(r[VARIANT_FIELD]) if r[VARIANT_FIELD] in order else len(order))

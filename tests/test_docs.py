@@ -179,27 +179,41 @@ def test_results_tables_are_made_from_their_files(tmp_path: Path, monkeypatch: p
         _record(cfg, episode_id="1", success=0, spl=0.0, failure="false_stop"),
         _record(real),
     ]
+    textured = _record(cfg, episode_id="2")
+    textured["scene"] = "procedural:0#furniture=textured"
+    lines.append(textured)
     (tmp_path / "small_perception.jsonl").write_text("".join(json.dumps(r) + "\n" for r in lines))
     meta = {"command": ["conav eval ..."], "commit": "0123456789abcdef", "date": "2026-12-18"}
     meta["defaults"] = effective_settings(cfg)
     (tmp_path / "small_perception.meta.json").write_text(json.dumps(meta))
     monkeypatch.setattr(results_tables, "RESULTS", tmp_path)
-    text = results_tables.table_markdown("small-perception")
+    names = (
+        (results_tables.DEFAULT_VARIANT, "oracle"),
+        ("perception.profile=realistic", "realistic"),
+        ("furniture=textured", "textured"),
+    )
+    tables = {
+        "t-perception": results_tables.TableSpec("small_perception.jsonl", "variants", names),
+        "t-missing": results_tables.TableSpec("small_perception.jsonl+absent.jsonl", "variants", names),
+    }
+    monkeypatch.setattr(results_tables, "TABLES", tables)
+    text = results_tables.table_markdown("t-perception")
     assert "`results/small_perception.jsonl` (commit `0123456789`" in text
     assert "conav eval ..." in text and "matches the current code's defaults" in text
     rows = [ln for ln in text.splitlines() if ln.startswith("| ") and "planner" not in ln]
     assert rows[0].startswith("| oracle (`defaults`) | greedy | 2 | 2 | 0.500 | 0.250 |")
     assert "false_stop 1" in rows[0]
     assert rows[1].startswith("| realistic (`perception.profile=realistic`) | greedy | 2 | 1 | 1.000 |")
+    assert rows[2].startswith("| textured (`furniture=textured`) | greedy | 2 | 1 |")  # a scene option
     with pytest.raises(results_tables.InputError, match="missing"):
-        results_tables.table_markdown("small-noise")
+        results_tables.table_markdown("t-missing")
 
 
 @pytest.mark.parametrize("name", sorted(results_tables.TABLES))
 def test_committed_results_tables_build_and_match_the_code(name: str) -> None:
     spec = results_tables.TABLES[name]
-    if not all((results_tables.RESULTS / f).is_file() for f in spec.files):
-        pytest.skip(f"results/{spec.file} is not committed (its page marks the table as earlier)")
+    missing = [f for f in spec.files if not (results_tables.RESULTS / f).is_file()]
+    assert not missing, f"table {name}: results/{', '.join(missing)} not committed"
     text = results_tables.table_markdown(name)
     assert "Settings check:" in text
     marker = f"<!-- results-table: {name} -->"
