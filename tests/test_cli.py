@@ -51,6 +51,10 @@ def _conav(*args: str, timeout: float = 600) -> subprocess.CompletedProcess[str]
         (["run"], "--scene"),
         (["eval", "--dataset", "/no/such/dir", "--out", "x.jsonl"], "/no/such/dir: dataset not found"),
         (["episodes", "stats", "--dataset", "/no/such/dir"], "--dataset /no/such/dir: dataset not found"),
+        (
+            ["eval", "--scenes", "procedural:0", "--set", "verify.rates=/no/rates.json", "--out", "x.jsonl"],
+            "--set verify.rates: /no/rates.json: cannot read evidence rates",
+        ),
     ],
 )
 def test_bad_arguments_give_one_line_and_exit_2(

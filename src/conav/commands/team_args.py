@@ -193,6 +193,13 @@ def _validate(cfg: TeamConfig, args: argparse.Namespace, overrides: dict[str, An
         if flag is not None:
             raise InputError(f"{flag} {exc.value!r}: {exc.reason}") from None
         raise
+    if cfg.verify.rates:  # read the rates file now: a bad one is one error, not a failed episode each
+        from conav.mapping.evidence import rates_for_detector
+
+        try:
+            rates_for_detector(cfg.perception.name, cfg.verify.rates)
+        except InputError as exc:
+            raise InputError(f"--set verify.rates: {exc}") from None
 
 
 def check_planner(name: str) -> None:
