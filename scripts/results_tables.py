@@ -18,7 +18,6 @@ stale; the suite checks it).
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import re
 import subprocess
@@ -26,6 +25,9 @@ import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
+
+from results_specs import TABLES, TableSpec
+from study_tables import headroom_table, ros_table
 
 from conav.core.config import TeamConfig, apply_overrides
 from conav.core.errors import InputError
@@ -37,99 +39,6 @@ from conav.eval.tables import summarize
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "results"
-
-
-@dataclasses.dataclass(frozen=True)
-class TableSpec:
-    file: str  # under results/; ``a.jsonl+b.jsonl`` joins several files (each with its own meta)
-    #: "planners" (Table I), "variants" (one row per variant and planner), "compare" (paired
-    #: differences of each planner to ``baseline`` on shared episodes, with the share of the oracle's
-    #: gain) or "variant-compare" (per planner, each variant against the variant named ``baseline``)
-    kind: str
-    #: variant label (plot_data.variant_label) -> the name the table shows
-    names: tuple[tuple[str, str], ...] = ()
-    baseline: str = "greedy"
-    #: only these planners' lines (all when empty)
-    planners: tuple[str, ...] = ()
-
-    @property
-    def files(self) -> tuple[str, ...]:
-        return tuple(self.file.split("+"))
-
-
-_VERIFY_NAMES = (
-    (DEFAULT_VARIANT, "oracle, verification (default)"),
-    ("verify.enabled=false", "oracle, no verification"),
-    ("perception.profile=realistic", "realistic, verification"),
-    ("perception.profile=realistic, verify.enabled=false", "realistic, no verification"),
-)
-_VERIFY_PLANNERS = ("greedy", "cost_utility", "semantic")
-_VERIFY_LARGE = (
-    "planners19_large150.jsonl+verify21_large150_oracle_off.jsonl+verify21_large150_realistic_on.jsonl"
-)
-
-_VERIFY_SMALL = "+".join(
-    f"verify21_small150_{v}{p}.jsonl"
-    for p in ("", "_cu_sem")
-    for v in ("oracle_on", "oracle_off", "realistic_on")
-)
-_NANODET = "perception.name=nanodet, perception.score_threshold=0.3"
-_NANODET_250 = f"max_steps=250, {_NANODET}"
-_TABLE1_SMALL = "tableI_small_filter_off.jsonl+tableI_small_filter_on.jsonl"
-_FILTER_NAMES = ((DEFAULT_VARIANT, "filter off (default)"), ("map.outlier_filter=true", "filter on"))
-
-TABLES: dict[str, TableSpec] = {
-    "procthor-planners": TableSpec("planners19_procthor150.jsonl", "planners"),
-    "procthor-compare": TableSpec("planners19_procthor150.jsonl", "compare"),
-    "large-planners": TableSpec("planners19_large150.jsonl", "planners"),
-    "large-compare": TableSpec("planners19_large150.jsonl", "compare"),
-    "verify-small": TableSpec(_VERIFY_SMALL, "variants", _VERIFY_NAMES),
-    "verify-small-compare": TableSpec(
-        _VERIFY_SMALL, "variant-compare", _VERIFY_NAMES, "oracle, no verification"
-    ),
-    "plan-planners": TableSpec("planners19_plan.jsonl", "planners"),
-    "plan-compare": TableSpec("planners19_plan.jsonl", "compare"),
-    "verify-large": TableSpec(_VERIFY_LARGE, "variants", _VERIFY_NAMES, planners=_VERIFY_PLANNERS),
-    "verify-large-compare": TableSpec(
-        _VERIFY_LARGE, "variant-compare", _VERIFY_NAMES, "oracle, no verification", _VERIFY_PLANNERS
-    ),
-    "small-quick": TableSpec("small_quick.jsonl", "planners"),
-    "small-table1": TableSpec("tableI_small_filter_off.jsonl", "planners"),
-    "small-table1-filter": TableSpec(_TABLE1_SMALL, "variant-compare", _FILTER_NAMES, "filter off (default)"),
-    "ifc-planners": TableSpec("ifc21_fzk.jsonl", "planners"),
-    "ifc-compare": TableSpec("ifc21_fzk.jsonl", "compare"),
-    "furn-nanodet": TableSpec(
-        "furn21_nanodet_textured.jsonl+furn21_nanodet_primitive.jsonl",
-        "variants",
-        (
-            (f"{_NANODET_250}, furniture=textured", "NanoDet, textured furniture"),
-            (_NANODET_250, "NanoDet, primitive furniture"),
-        ),
-    ),
-    "furn-nanodet15": TableSpec(
-        "furn21_oracle_textured15.jsonl+furn21_nanodet_textured15.jsonl",
-        "variants",
-        (
-            ("furniture=textured", "oracle, textured furniture"),
-            (f"{_NANODET}, furniture=textured", "NanoDet, textured furniture"),
-        ),
-    ),
-    "small-noise": TableSpec(
-        "+".join(f"small_noise_{v}.jsonl" for v in ("none", "depth", "actuation", "odometry", "realistic")),
-        "variants",
-        (
-            ("map.outlier_filter=true", "none"),
-            ("map.outlier_filter=true, noise.depth.model=realsense, noise.preset=custom", "depth only"),
-            ("map.outlier_filter=true, noise.actuation.model=locobot, noise.preset=custom", "actuation only"),
-            ("map.outlier_filter=true, noise.localisation.mode=odometry, noise.preset=custom", "odometry"),
-            (
-                "map.outlier_filter=true, noise.actuation.model=locobot, noise.colour.enabled=true, "
-                "noise.depth.model=realsense, noise.localisation.mode=lidar, noise.preset=realistic",
-                "everything (--noise realistic)",
-            ),
-        ),
-    ),
-}
 
 
 def _fmt(v: Any, digits: int = 3) -> str:
@@ -277,6 +186,11 @@ def settings_check(records: Sequence[Mapping[str, Any]], meta: Mapping[str, Any]
     recorded settings), else which defaults changed since the file was made."""
     recs = [r for r in records if not is_error(r)]
     missing = sum(1 for r in recs if "config_hash" not in r)
+    if missing == len(recs) and meta.get("defaults"):  # a study's file: compare the recorded defaults
+        diffs = _changed_defaults(meta["defaults"], effective_settings(TeamConfig()))
+        if not diffs:
+            return "Settings check: the defaults recorded with the file match the current code's."
+        return f"Settings check: defaults changed since the file was made: {'; '.join(diffs)}."
     if missing:
         return f"Settings check: {missing} line(s) record no `config_hash` (written by an older conav)."
     mismatched: list[Mapping[str, Any]] = []
@@ -384,9 +298,13 @@ def table_markdown(name: str, compact: bool = False) -> str:
             "",
         ]
     records = [r for _, recs, _ in parts for r in recs]
+    if spec.kind == "headroom":
+        body = headroom_table([RESULTS / f for f in spec.files], dict(spec.names))
+    else:
+        body = ros_table(records) if spec.kind == "ros" else table_body(spec, records)
     if compact:
-        return "\n".join(["\n\n".join(out), "", table_body(spec, records), ""])
-    return "\n".join([*out, table_body(spec, records), ""])
+        return "\n".join(["\n\n".join(out), "", body, ""])
+    return "\n".join([*out, body, ""])
 
 
 #: a generated block in a Markdown file that MkDocs does not build (the README): the marker, the

@@ -2,7 +2,8 @@
 alignment), the team with and without the outlier filter: SR, SPL, steps, path lengths, and the error of
 the recovered frame against the simulator's truth (docs/ros.md, "ROS against conav run").
 
-    OMP_NUM_THREADS=1 python scripts/ros_vs_run.py --scenes procedural:4,procedural:100-102
+    OMP_NUM_THREADS=1 python scripts/ros_vs_run.py --scenes procedural:4,procedural:100-102 \
+        --out results/ros_vs_run.jsonl
 
 Each ROS run happens in a network namespace of its own (``unshare -n``, loopback only).
 """
@@ -11,12 +12,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
+
+from study_tables import ros_table
 
 from conav.sim.scenes.specs import parse_scene_specs
 
@@ -46,9 +48,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--scenes", default="procedural:4,procedural:100-102")
     ap.add_argument("--episode", type=int, default=0)
+    ap.add_argument("--out", type=Path, required=True, help="JSONL: every record with the run it came from")
     args = ap.parse_args()
-    print("| episode | run | SR | SPL | steps | path lengths (m) | stopping robot | frame error (mm, deg) |")
-    print("|---|---|---|---|---|---|---|---|")
+    records = []
     for k, scene in enumerate(parse_scene_specs(args.scenes)):
         out = subprocess.run(
             _conav("run", "--scene", scene, "--episode", str(args.episode), "--robots", "2", "--json"),
@@ -56,23 +58,14 @@ def main() -> None:
             capture_output=True,
             text=True,
         ).stdout
-        rows = {"conav run": json.loads(out.strip().splitlines()[-1])}
+        records.append({**json.loads(out.strip().splitlines()[-1]), "run": "conav run"})
         for j, (name, extra) in enumerate(TEAM_VARIANTS.items()):
             with tempfile.TemporaryDirectory() as tmp:
-                rows[name] = run_ros(scene, args.episode, extra, Path(tmp), 60 + 2 * k + j)
-        for name, r in rows.items():
-            err = "–"
-            got = r.get("ros", {}).get("alignment", {}).get("robot_1")
-            if got:
-                t = r["odom_frames"][1]
-                d_mm = 1000 * math.hypot(got["x"] - t["x"], got["y"] - t["y"])
-                d_deg = math.degrees(abs(math.remainder(got["yaw"] - t["yaw"], 2 * math.pi)))
-                err = f"{d_mm:.2f}, {d_deg:.4f}"
-            paths = ", ".join(f"{p:.2f}" for p in r["path_lengths"])
-            print(
-                f"| {scene}:{args.episode} | {name} | {r['success']} | {r['spl']:.3f} | {r['steps']} | "
-                f"{paths} | {r['stop_robot']} | {err} |"
-            )
+                records.append(
+                    {**run_ros(scene, args.episode, extra, Path(tmp), 60 + 2 * k + j), "run": name}
+                )
+    args.out.write_text("".join(json.dumps(r) + "\n" for r in records))
+    print(ros_table(records))
 
 
 if __name__ == "__main__":

@@ -165,7 +165,11 @@ def test_settings_check_matches_the_code_or_names_what_changed() -> None:
     del old_meta["defaults"]["map.fit_scene"]
     assert "`map.fit_scene` (new, default true)" in results_tables.settings_check([old], old_meta)
 
-    assert "no `config_hash`" in results_tables.settings_check([{"planner": "greedy", "robots": 2}], meta)
+    bare = {"planner": "greedy", "robots": 2}
+    assert "no `config_hash`" in results_tables.settings_check([bare, _record(cfg)], meta)
+    # a study's file (decisions, no hash per line): the defaults recorded in its meta are compared
+    assert "defaults recorded with the file match" in results_tables.settings_check([bare], meta)
+    assert "`local.lookahead` (0.75 then, 0.5 now)" in results_tables.settings_check([bare], old_meta)
 
 
 def test_results_tables_are_made_from_their_files(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
