@@ -177,20 +177,29 @@ def flying_pixels(sampled_depth: NDArray[np.float32], jump: float) -> NDArray[np
     surface, so clean depth loses (almost) nothing."""
     d = np.ascontiguousarray(sampled_depth, dtype=np.float32)
     interior = (d > 0) & ~edge_pixels(d, jump)
-    if interior.all():
-        return np.zeros(d.shape, dtype=bool)
-    pad = np.pad(d, 1, mode="constant")
-    pad_in = np.pad(interior, 1, mode="constant")
-    tol = d * np.float32(jump)
-    supported = interior.copy()
-    close = np.zeros(d.shape, dtype=np.uint8)
-    for dr, dc in ((0, 1), (2, 1), (1, 0), (1, 2)):
-        n = pad[dr : dr + d.shape[0], dc : dc + d.shape[1]]
-        near = (n > 0) & (np.abs(n - d) <= tol)
-        supported |= near & pad_in[dr : dr + d.shape[0], dc : dc + d.shape[1]]
+    # only valid pixels off the interior can be flying: look at their 4 neighbours alone (a few % of
+    # the frame) in the zero-padded image
+    cand = np.flatnonzero((d > 0) & ~interior)
+    out = np.zeros(d.size, dtype=bool)
+    if len(cand) == 0:
+        return out.reshape(d.shape)
+    h, w = d.shape
+    stride = w + 2
+    at = (cand // w + 1) * stride + (cand % w + 1)
+    pad = np.pad(d, 1, mode="constant").reshape(-1)
+    pad_in = np.pad(interior, 1, mode="constant").reshape(-1)
+    dc = d.reshape(-1)[cand]
+    tol = dc * np.float32(jump)
+    supported = np.zeros(len(cand), dtype=bool)
+    close = np.zeros(len(cand), dtype=np.uint8)
+    for step in (-stride, stride, -1, 1):
+        n = pad[at + step]
+        near = (n > 0) & (np.abs(n - dc) <= tol)
+        supported |= near & pad_in[at + step]
         close += near
     supported |= close >= 2  # a line of pixels along a real surface's edge (or a thin structure)
-    return np.asarray((d > 0) & ~supported, dtype=bool)
+    out[cand[~supported]] = True
+    return out.reshape(d.shape)
 
 
 def isolated_points(cells: NDArray[np.int64], geometry: MapGeometry, min_points: int) -> NDArray[np.bool_]:
@@ -225,9 +234,12 @@ def range_weighted_hits(
         unique = np.unique(cells)
         return unique, np.ones(len(unique), dtype=np.float32)
     r = np.hypot(np.asarray(x, np.float64) - pose.x, np.asarray(y, np.float64) - pose.y)
-    order = np.lexsort((r, cells))  # by cell, nearest point first
-    cs = cells[order]
-    first = np.flatnonzero(np.r_[True, cs[1:] != cs[:-1]])
-    nearest = np.maximum(r[order][first], 1e-3)
-    weights = np.clip((hit_range / nearest) ** 2, MIN_HIT_WEIGHT, 1.0).astype(np.float32)
-    return cs[first], weights
+    # the nearest point per cell, over the span of the frame's cells (a frame's ~30k points fall in a few
+    # hundred cells: an unbuffered minimum is several times cheaper than sorting the points)
+    base = int(cells.min())
+    local = cells - base
+    nearest = np.full(int(local.max()) + 1, np.inf)
+    np.minimum.at(nearest, local, r)
+    hit = np.flatnonzero(nearest < np.inf)
+    weights = np.clip((hit_range / np.maximum(nearest[hit], 1e-3)) ** 2, MIN_HIT_WEIGHT, 1.0)
+    return hit + base, weights.astype(np.float32)
