@@ -19,6 +19,7 @@ import numpy as np
 from conav.core.config import TeamConfig
 from conav.core.types import GOAL_CATEGORIES, Detection, Observation, Pose
 from conav.eval.episode import scene_assets
+from conav.eval.sightings import majority_instance
 from conav.mapping.evidence_fit import CalibrationData, Sighting
 from conav.perception.registry import make_detector
 from conav.sim.scene import instance_category
@@ -82,14 +83,8 @@ def _record(
     for det in detections:
         if det.category not in goals:
             continue
-        under = instance[det.mask]
-        under = under[under > 0]
-        on = 0
-        if len(under):
-            top_ids, top_counts = np.unique(under, return_counts=True)
-            k = int(np.argmax(top_counts))
-            if top_counts[k] >= ON_OBJECT * max(1, int(det.mask.sum())):
-                on = int(top_ids[k])
+        top, held = majority_instance(instance, det.mask)
+        on = top if top and held >= ON_OBJECT * max(1, int(det.mask.sum())) else 0
         if on and cats.get(on) == det.category:
             data.true_scores.append(float(det.score))
         else:

@@ -20,6 +20,18 @@ from conav.core.types import Detection, Episode, Observation
 ON_GOAL_M = 1.0
 
 
+def majority_instance(instance: NDArray[np.int32], mask: NDArray[np.bool_]) -> tuple[int, int]:
+    """The instance id that holds most of ``mask``'s pixels in an instance image, and how many pixels it
+    holds there; ``(0, 0)`` when the mask covers no instance."""
+    ids = instance[mask]
+    ids = ids[ids > 0]
+    if ids.size == 0:
+        return 0, 0
+    values, counts = np.unique(ids, return_counts=True)
+    k = int(np.argmax(counts))
+    return int(values[k]), int(counts[k])
+
+
 class GoalSightings:
     """Counts the frames whose target detections lay on a goal instance."""
 
@@ -41,11 +53,8 @@ class GoalSightings:
     def _on_goal(self, obs: Observation, det: Detection) -> bool:
         if det.instance_id is not None:
             return int(det.instance_id) in self.goal_ids
-        ids = self.instance_image(obs)[det.mask]
-        if ids.size == 0:
-            return False
-        values, counts = np.unique(ids[ids > 0], return_counts=True)
-        return bool(len(values)) and int(values[int(np.argmax(counts))]) in self.goal_ids
+        iid, _ = majority_instance(self.instance_image(obs), det.mask)
+        return bool(iid) and iid in self.goal_ids
 
     def near_goal(self, xy: Sequence[float] | None) -> bool:
         """Is ``xy`` (a candidate's centre) on a goal object?"""
