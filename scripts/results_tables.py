@@ -264,6 +264,10 @@ def load(name: str) -> tuple[TableSpec, list[tuple[str, list[dict[str, Any]], di
 def table_body(spec: TableSpec, records: Sequence[Mapping[str, Any]]) -> str:
     if spec.planners:
         records = [r for r in records if r.get("planner") in spec.planners]
+    if spec.kind == "headroom":  # decision files: the study analyses each file itself
+        return headroom_table([RESULTS / f for f in spec.files], dict(spec.names))
+    if spec.kind == "ros":
+        return ros_table(records)
     if spec.kind == "planners":
         return planners_table(records)
     if spec.kind == "compare":
@@ -298,10 +302,7 @@ def table_markdown(name: str, compact: bool = False) -> str:
             "",
         ]
     records = [r for _, recs, _ in parts for r in recs]
-    if spec.kind == "headroom":
-        body = headroom_table([RESULTS / f for f in spec.files], dict(spec.names))
-    else:
-        body = ros_table(records) if spec.kind == "ros" else table_body(spec, records)
+    body = table_body(spec, records)
     if compact:
         return "\n".join(["\n\n".join(out), "", body, ""])
     return "\n".join([*out, body, ""])
