@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import os
+import secrets
 import shutil
 import subprocess
 import sys
@@ -40,6 +41,8 @@ SCRIPT = r"""
 set -u
 ip link set lo up
 export RAY_USAGE_STATS_ENABLED=0 OMP_NUM_THREADS=1
+# Ray >= 2.61 authenticates every connection with a token: the cluster's own, in the test's folder
+export RAY_AUTH_TOKEN_PATH="$WORK/ray_auth_token"
 RAY="$BIN/ray"; CONAV="$BIN/conav"; ADDR=127.0.0.1:6390
 "$RAY" start --head --node-ip-address=127.0.0.1 --port=6390 --num-cpus=1 --include-dashboard=false \
     --disable-usage-stats --temp-dir="$RAY_DIR" > "$WORK/head.log" 2>&1 || { cat "$WORK/head.log"; exit 3; }
@@ -77,16 +80,15 @@ NODE_IDS = r"""
 import sys
 import ray
 ray.init(address=sys.argv[1], logging_level="ERROR")
-pid = int(sys.argv[2])
+# the node whose raylet is the process with this pid: its socket is that process's --raylet_socket_name
+# (compared whole: the head's socket ".../raylet" is a prefix of the second node's ".../raylet.1")
+with open(f"/proc/{sys.argv[2]}/cmdline") as f:
+    args = f.read().split("\0")
+sockets = {a.split("=", 1)[1] for a in args if a.startswith("--raylet_socket_name=")}
 for n in ray.nodes():
-    if n["Alive"]:
-        socket = n.get("RayletSocketName", "")
-        # the raylet's socket path ends in its process's session; match the node by its raylet's pid
-        with open(f"/proc/{pid}/cmdline") as f:
-            cmd = f.read()
-        if socket and socket in cmd:
-            print(n["NodeID"])
-            break
+    if n["Alive"] and n.get("RayletSocketName") in sockets:
+        print(n["NodeID"])
+        break
 """
 
 
@@ -118,6 +120,7 @@ def _what(record: dict) -> dict:
 def _check_cluster_run(work: Path, bin_dir: Path, serial: dict[str, dict]) -> None:
     """One run of the scenario in ``work``; an AssertionError says what went wrong."""
     (work / "node_ids.py").write_text(NODE_IDS)
+    (work / "ray_auth_token").write_text(secrets.token_hex(32))
     # Ray's socket paths must stay under 108 bytes: its session folders live in a short temp dir
     ray_dir = Path(tempfile.mkdtemp(prefix="conav-ray-", dir="/tmp"))
     env = {**os.environ, "BIN": str(bin_dir), "WORK": str(work), "RAY_DIR": str(ray_dir)}
