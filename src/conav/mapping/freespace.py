@@ -34,6 +34,12 @@ from numpy.typing import NDArray
 
 from conav.core.geometry import MapGeometry, camera_rotation, pixel_rays
 from conav.core.types import CameraIntrinsics, Pose
+from conav.mapping.freespace_kernels import (
+    flying_pixel_mask,
+    front_ghost_cells,
+    nearest_range_per_cell,
+    scan_histogram,
+)
 
 #: azimuth bin width of the virtual scan (degrees): at 5 m neighbouring bin rays are 4.4 cm apart
 BIN_DEG = 0.5
@@ -120,22 +126,16 @@ class FreeSpaceCarver:
         res, n_r, nb = self.resolution, self._n_r, self.bins
         size = nb * n_r
         # (bin, range cell) histogram of floor points, and of points above the floor band (+ size)
-        r = np.hypot(x - np.float32(pose.x), y - np.float32(pose.y))
-        r *= np.float32(1.0 / res)
-        key = r.astype(np.int32)
-        np.minimum(key, n_r - 1, out=key)
-        key += offset[pixels]
-        np.add(key, size, out=key, where=above_floor)
-        counts = np.bincount(key, minlength=2 * size).reshape(2, nb, n_r)
+        key = np.empty(len(x), dtype=np.int32)
+        flat_counts = np.zeros(2 * size, dtype=np.int64)
+        scan_histogram(
+            x, y, np.float32(pose.x), np.float32(pose.y), np.float32(1.0 / res), n_r, offset,
+            np.asarray(pixels, np.intp), np.asarray(above_floor, np.bool_), size, key, flat_counts,
+        )  # fmt: skip
+        counts = flat_counts.reshape(2, nb, n_r)
         ghosts = None
         if front_share > 0:
-            above = counts[1]
-            behind = np.zeros_like(above)
-            window = self._ghost_window
-            for k in range(1, GHOST_DEPTH + 1):
-                reach = (window[:-k] >= k)[None, :]
-                np.maximum(behind[:, :-k], np.where(reach, above[:, k:], 0), out=behind[:, :-k])
-            ghost_cell = (above > 0) & (above < front_share * behind)
+            ghost_cell = front_ghost_cells(counts[1], self._ghost_window, GHOST_DEPTH, float(front_share))
             counts[1][ghost_cell] = 0
             ghosts = np.zeros(len(key), dtype=bool)
             ghosts[above_floor] = ghost_cell.reshape(-1)[key[above_floor] - size]
@@ -176,30 +176,9 @@ def flying_pixels(sampled_depth: NDArray[np.float32], jump: float) -> NDArray[np
     surface; a pixel at the edge of a real surface, or on a thin structure, has neighbours on that
     surface, so clean depth loses (almost) nothing."""
     d = np.ascontiguousarray(sampled_depth, dtype=np.float32)
-    interior = (d > 0) & ~edge_pixels(d, jump)
-    # only valid pixels off the interior can be flying: look at their 4 neighbours alone (a few % of
-    # the frame) in the zero-padded image
-    cand = np.flatnonzero((d > 0) & ~interior)
-    out = np.zeros(d.size, dtype=bool)
-    if len(cand) == 0:
-        return out.reshape(d.shape)
-    h, w = d.shape
-    stride = w + 2
-    at = (cand // w + 1) * stride + (cand % w + 1)
-    pad = np.pad(d, 1, mode="constant").reshape(-1)
-    pad_in = np.pad(interior, 1, mode="constant").reshape(-1)
-    dc = d.reshape(-1)[cand]
-    tol = dc * np.float32(jump)
-    supported = np.zeros(len(cand), dtype=bool)
-    close = np.zeros(len(cand), dtype=np.uint8)
-    for step in (-stride, stride, -1, 1):
-        n = pad[at + step]
-        near = (n > 0) & (np.abs(n - dc) <= tol)
-        supported |= near & pad_in[at + step]
-        close += near
-    supported |= close >= 2  # a line of pixels along a real surface's edge (or a thin structure)
-    out[cand[~supported]] = True
-    return out.reshape(d.shape)
+    # a neighbour "supports" a pixel within jump * its depth; two such neighbours on the edges count as
+    # a line of pixels along a real surface's edge (or a thin structure)
+    return np.asarray(flying_pixel_mask(d, np.float32(jump)))
 
 
 def isolated_points(cells: NDArray[np.int64], geometry: MapGeometry, min_points: int) -> NDArray[np.bool_]:
@@ -233,13 +212,12 @@ def range_weighted_hits(
     if hit_range <= 0:
         unique = np.unique(cells)
         return unique, np.ones(len(unique), dtype=np.float32)
-    r = np.hypot(np.asarray(x, np.float64) - pose.x, np.asarray(y, np.float64) - pose.y)
     # the nearest point per cell, over the span of the frame's cells (a frame's ~30k points fall in a few
-    # hundred cells: an unbuffered minimum is several times cheaper than sorting the points)
+    # hundred cells: one pass over the points, no sort)
     base = int(cells.min())
-    local = cells - base
-    nearest = np.full(int(local.max()) + 1, np.inf)
-    np.minimum.at(nearest, local, r)
+    local = np.asarray(cells - base, np.int64)
+    xd, yd = np.asarray(x, np.float64), np.asarray(y, np.float64)
+    nearest = nearest_range_per_cell(local, xd, yd, float(pose.x), float(pose.y), int(local.max()) + 1)
     hit = np.flatnonzero(nearest < np.inf)
     weights = np.clip((hit_range / np.maximum(nearest[hit], 1e-3)) ** 2, MIN_HIT_WEIGHT, 1.0)
     return hit + base, weights.astype(np.float32)

@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 
 from conav.core.geometry import camera_rotation, pixel_rays
 from conav.core.types import CameraIntrinsics, Pose
+from conav.mapping.point_kernels import back_project
 
 G = TypeVar("G", bound=np.generic)
 
@@ -106,14 +107,9 @@ class FrameProjector:
             valid &= ~exclude.reshape(-1)
         pixels = np.flatnonzero(valid)
         dirs = self._directions(camera_pitch)
-        if len(pixels) == len(d):  # all valid: no gathers
-            dv, d0, d1, d2 = d, dirs[0], dirs[1], dirs[2]
-        else:
-            dv, d0, d1, d2 = d[pixels], dirs[0, pixels], dirs[1, pixels], dirs[2, pixels]
-        a = dv * d0
-        b = dv * d1
-        c, s = math.cos(pose.yaw), math.sin(pose.yaw)
-        x = (c * a - s * b) + np.float32(pose.x)
-        y = (s * a + c * b) + np.float32(pose.y)
-        z = dv * d2 + np.float32(floor_z + camera_height)
+        c, s = np.float32(math.cos(pose.yaw)), np.float32(math.sin(pose.yaw))
+        x, y, z = back_project(
+            np.ascontiguousarray(d), pixels, dirs, c, s,
+            np.float32(pose.x), np.float32(pose.y), np.float32(floor_z + camera_height),
+        )  # fmt: skip
         return ProjectedFrame(x, y, z, pixels, self.sampled_shape)

@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 
 from conav.core.config import MapConfig
 from conav.core.geometry import MapGeometry
+from conav.mapping.point_kernels import locate_points
 
 #: the height band starts this far below the floor (floor noise, small dips)
 BELOW_FLOOR_M = 0.2
@@ -74,24 +75,13 @@ class VoxelLayout:
     ) -> tuple[NDArray[np.intp], NDArray[np.int64], NDArray[np.int64]]:
         """Points inside the map and height band [z_min, max_height): (kept point index, cell, layer)."""
         g = self.geometry
-        inv = np.float32(1.0 / g.resolution)
-        colf = (x - np.float32(g.origin_x)) * inv
-        rowf = (y - np.float32(g.origin_y)) * inv
-        layf = (z_rel - np.float32(self.z_min)) * inv
-        ok = (
-            (colf >= 0)
-            & (colf < g.cols)
-            & (rowf >= 0)
-            & (rowf < g.rows)
-            & (layf >= 0)
-            & (z_rel < np.float32(max_height))
-        )
-        keep = np.flatnonzero(ok)
-        col = colf[keep].astype(np.int64)
-        row = rowf[keep].astype(np.int64)
-        # float32 rounding can put a point at the very top of the band into layer == layers
-        layer = np.minimum(layf[keep].astype(np.int64), self.layers - 1)
-        return keep, row * g.cols + col, layer
+        # float32 rounding can put a point at the very top of the band into layer == layers: it goes in
+        # the last layer
+        return locate_points(
+            np.asarray(x), np.asarray(y), np.asarray(z_rel),
+            np.float32(g.origin_x), np.float32(g.origin_y), np.float32(self.z_min),
+            np.float32(1.0 / g.resolution), g.rows, g.cols, self.layers, np.float32(max_height),
+        )  # fmt: skip
 
 
 @dataclass

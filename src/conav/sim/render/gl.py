@@ -118,12 +118,12 @@ def frustum_visible(
 
 
 class _Target:
-    """Framebuffer of one image size: rgb (RGBA8), z-depth (R32F), instance (R32I), depth buffer."""
+    """Framebuffer of one image size: rgb (RGBA8UI), z-depth (R32F), instance (R32I), depth buffer."""
 
     def __init__(self, ctx: moderngl.Context, width: int, height: int) -> None:
         size = (width, height)
         self.rbs = [
-            ctx.renderbuffer(size, 4, dtype="f1"),
+            ctx.renderbuffer(size, 4, dtype="u1"),
             ctx.renderbuffer(size, 1, dtype="f4"),
             ctx.renderbuffer(size, 1, dtype="i4"),
         ]
@@ -356,7 +356,7 @@ class GLRenderer(Renderer):
                 batch.texture.use(location=0)
             for first, count in runs:
                 batch.vao.render(vertices=count, first=first)
-        fbo.read_into(rgb, components=3, attachment=0, alignment=1, dtype="f1")
+        fbo.read_into(rgb, components=3, attachment=0, alignment=1, dtype="u1")
         fbo.read_into(depth, components=1, attachment=1, alignment=1, dtype="f4")
         fbo.read_into(instance, components=1, attachment=2, alignment=1, dtype="i4")
 

@@ -1,7 +1,9 @@
 """GLSL programs of :class:`conav.sim.render.gl.GLRenderer`: plain-coloured faces and textured faces.
 
-Both write the same three attachments (rgb, metric z-depth, instance id) and apply the shading rule of
-:mod:`conav.sim.render.base` in integer arithmetic, so that frames equal the Embree ray caster's.
+Both write the same three attachments (rgb as unsigned bytes, metric z-depth, instance id) and apply the
+shading rule of :mod:`conav.sim.render.base` in integer arithmetic, so that frames equal the Embree ray
+caster's. The colour attachment is an integer one (RGBA8UI): llvmpipe writes the bytes as they are,
+without a float conversion per pixel (about 5 % of a 640 x 480 frame; the same bytes).
 """
 
 FLAT_VERTEX = """
@@ -31,7 +33,7 @@ uniform float falloff;
 in float v_z;
 flat in int v_inst;
 flat in uint v_col;
-layout(location = 0) out vec4 out_rgb;
+layout(location = 0) out uvec4 out_rgb;
 layout(location = 1) out float out_depth;
 layout(location = 2) out int out_inst;
 void main() {
@@ -41,7 +43,7 @@ void main() {
     // the Embree backend's fixed-point falloff: base * floor(256 / (1 + falloff * z)) >> 8
     uint f = uint(256.0 / (z * falloff + 1.0));
     uvec3 base = uvec3(v_col & 255u, (v_col >> 8) & 255u, (v_col >> 16) & 255u);
-    out_rgb = vec4(vec3((base * f) >> 8u) / 255.0, 1.0);
+    out_rgb = uvec4((base * f) >> 8u, 255u);
 }
 """
 
@@ -78,7 +80,7 @@ in float v_z;
 in vec2 v_uv;
 flat in int v_inst;
 flat in uint v_shade;
-layout(location = 0) out vec4 out_rgb;
+layout(location = 0) out uvec4 out_rgb;
 layout(location = 1) out float out_depth;
 layout(location = 2) out int out_inst;
 void main() {
@@ -90,6 +92,6 @@ void main() {
     ivec2 ij = min(ivec2(fract(v_uv) * vec2(size)), size - ivec2(1));
     uvec3 base = (texelFetch(tex, ij, 0).rgb * v_shade) >> 8u;
     uint f = uint(256.0 / (z * falloff + 1.0));
-    out_rgb = vec4(vec3((base * f) >> 8u) / 255.0, 1.0);
+    out_rgb = uvec4((base * f) >> 8u, 255u);
 }
 """
