@@ -9,6 +9,7 @@ from conav.core.config import PerceptionConfig, TeamConfig
 from conav.core.errors import InputError
 from conav.core.types import Observation
 from conav.perception.oracle import OracleDetector, instance_category_table
+from conav.perception.pixel_counts import visible_instance_counts
 from conav.perception.registry import make_detector
 from mapping_frames import InstanceImages, observation
 
@@ -155,3 +156,19 @@ def test_bad_rates_rejected_and_registry() -> None:
         OracleDetector(None, PerceptionConfig(miss_rate=1.5))
     det = make_detector(TeamConfig())
     assert isinstance(det, OracleDetector)
+
+
+@pytest.mark.parametrize("dtype", [np.int32, np.int64, np.uint16])
+def test_visible_instance_counts_equal_a_masked_bincount(dtype: type) -> None:
+    """The compiled count equals its numpy formulation: ids with valid depth (> 0, NaN is not), ids
+    outside [0, n) left out, on a non-contiguous view as on a whole frame."""
+    rng = np.random.default_rng(11)
+    inst = rng.integers(-3 if np.issubdtype(dtype, np.signedinteger) else 0, 40, (120, 160)).astype(dtype)
+    depth = rng.uniform(-0.5, 5.0, (120, 160)).astype(np.float32)
+    depth[rng.random(depth.shape) < 0.05] = np.nan
+    for n in (1, 12, 35, 60):
+        for i, d in ((inst, depth), (inst[::2, 1::3], depth[::2, 1::3])):
+            ids = i.astype(np.int64)[(d > 0) & (i.astype(np.int64) >= 0) & (i.astype(np.int64) < n)]
+            want = np.bincount(ids, minlength=n)
+            got = visible_instance_counts(i, d, n)
+            assert got.dtype == np.int64 and np.array_equal(got, want)

@@ -35,6 +35,7 @@ from conav.core.types import (
     InstanceSource,
     Observation,
 )
+from conav.perception.pixel_counts import visible_instance_counts
 
 
 class _InstanceLike(Protocol):
@@ -130,16 +131,9 @@ class OracleDetector(Detector):
 
     def detect(self, obs: Observation) -> list[Detection]:
         inst = self._instance(obs)
-        valid = obs.depth > 0
         cfg = self.config
         # pixel counts of every instance id with valid depth (ids beyond the table are unknown)
-        n = len(self._lut)
-        ids = inst.ravel()
-        if ids.dtype.kind == "i":  # negative ids read as unsigned are huge: one comparison
-            known = ids.view(ids.dtype.str.replace("i", "u")) < n
-        else:
-            known = (ids >= 0) & (ids < n)
-        counts = np.bincount(ids[valid.ravel() & known], minlength=n)
+        counts = visible_instance_counts(inst, obs.depth, len(self._lut))
         counts[0] = 0
         visible = np.flatnonzero((counts >= cfg.min_pixels) & (self._lut[: len(counts)] > 0))
         if self.max_other is not None and len(visible):
@@ -149,6 +143,7 @@ class OracleDetector(Detector):
                 visible = np.sort(np.concatenate([visible[self._is_goal[self._lut[visible]]], keep]))
         if cfg.miss_rate > 0.0 and len(visible):
             visible = visible[self._rng.random(len(visible)) >= cfg.miss_rate]
+        valid = obs.depth > 0
         # ids where the depth is valid, else 0 (never reported): one pass per mask instead of two
         seen_ids = np.where(valid, inst, 0) if len(visible) else inst
         dets = [
