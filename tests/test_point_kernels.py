@@ -14,7 +14,7 @@ import conav.mapping.projection as projection
 import conav.mapping.voxels as voxels
 from conav.core.config import TeamConfig, noise_preset
 from conav.eval.episode import scene_assets, start_episode
-from conav.mapping.point_kernels import back_project, locate_points
+from conav.mapping.point_kernels import back_project, count_hits, locate_points
 from conav.sim.datasets.sources import load_episodes
 
 
@@ -31,6 +31,14 @@ def numpy_locate(x, y, z, ox, oy, zmin, inv, rows, cols, layers, max_h):  # type
     keep = np.flatnonzero(ok)
     layer = np.minimum(layf[keep].astype(np.int64), layers - 1)
     return keep, rowf[keep].astype(np.int64) * cols + colf[keep].astype(np.int64), layer
+
+
+def numpy_count_hits(hits, owner, voxels):  # type: ignore[no-untyped-def]
+    h = hits[voxels]
+    hits[voxels] = np.minimum(h, 254) + 1
+    fresh = np.flatnonzero(h == 0)
+    owner[voxels[fresh]] = fresh
+    return h, fresh[owner[voxels[fresh]] == fresh]
 
 
 def same(got, want) -> bool:  # type: ignore[no-untyped-def]
@@ -65,6 +73,21 @@ def test_location_matches_on_boundaries(dtype: type) -> None:
     assert same(got, numpy_locate(x, y, z, *args))
     assert 0 < len(got[0]) < n
     assert got[2].max() == layers - 1
+
+
+def test_hit_counts_match_with_duplicates_and_saturation() -> None:
+    rng = np.random.default_rng(9)
+    hits = rng.choice(np.array([0, 0, 0, 0, 0, 0, 1, 7, 253, 254, 255], np.uint8), 50_000)
+    for _ in range(5):  # frames in a row: stale scratch from earlier frames must not matter
+        # 20,000 points on 4,000 voxels of a 50,000-voxel map (5 points per voxel, most of them new)
+        voxels = rng.choice(50_000, 4_000, replace=False)[rng.integers(0, 4_000, 20_000)].astype(np.int64)
+        ref_hits, got_hits = hits.copy(), hits.copy()
+        ref_owner, got_owner = np.zeros(50_000, np.int32), rng.integers(0, 9, 50_000).astype(np.int32)
+        want = numpy_count_hits(ref_hits, ref_owner, voxels)
+        got = count_hits(got_hits, got_owner, voxels)
+        assert same(got, want) and np.array_equal(got_hits, ref_hits)
+        assert len(got[1]) > 0
+        hits = got_hits
 
 
 # ------------------------------------------------------------------------- every frame of a noisy episode

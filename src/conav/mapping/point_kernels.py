@@ -77,3 +77,30 @@ def locate_points(
             layer[m] = lay if lay < top else top
             m += 1
     return keep[:m], cell[:m], layer[:m]
+
+
+@_jit
+def count_hits(
+    hits: NDArray[np.uint8], owner: NDArray[np.int32], voxels: NDArray[np.int64]
+) -> tuple[NDArray[np.uint8], NDArray[np.intp]]:
+    """One frame's hits at ``voxels`` (one entry per point, duplicates allowed): every voxel it hit gains
+    one hit (at most 255). Returns each point's voxel hit count before the frame and, for each voxel the
+    frame created, the last of its points (ascending). ``owner`` is scratch of the map's size."""
+    n = voxels.shape[0]
+    before = np.empty(n, dtype=np.uint8)
+    for i in range(n):
+        before[i] = hits[voxels[i]]
+    fresh = 0
+    for i in range(n):
+        h = before[i]
+        hits[voxels[i]] = (h if h < 254 else np.uint8(254)) + np.uint8(1)
+        if h == 0:
+            owner[voxels[i]] = i
+            fresh += 1
+    new = np.empty(fresh, dtype=np.intp)
+    m = 0
+    for i in range(n):
+        if before[i] == 0 and owner[voxels[i]] == i:
+            new[m] = i
+            m += 1
+    return before, new[:m]

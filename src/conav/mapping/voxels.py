@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 
 from conav.core.config import MapConfig
 from conav.core.geometry import MapGeometry
-from conav.mapping.point_kernels import locate_points
+from conav.mapping.point_kernels import count_hits, locate_points
 
 #: the height band starts this far below the floor (floor noise, small dips)
 BELOW_FLOOR_M = 0.2
@@ -112,12 +112,7 @@ class VoxelMap:
 
         A voxel hit by several points of one frame gains one hit (fancy assignment writes once).
         """
-        h = self.hits[voxels]
-        self.hits[voxels] = np.minimum(h, 254) + 1
-        fresh = np.flatnonzero(h == 0)
-        vf = voxels[fresh]
-        self._owner[vf] = fresh
-        new = fresh[self._owner[vf] == fresh]
+        h, new = count_hits(self.hits, self._owner, np.asarray(voxels, np.int64))
         self.voxel_count += int(len(new))
         self.frames += 1
         return VoxelUpdate(h, new)
