@@ -4,15 +4,13 @@ every frame of a noisy episode, as the team map calls them."""
 
 from __future__ import annotations
 
-import copy
-
 import cv2
 import numpy as np
 import pytest
 
 import conav.mapping.freespace as freespace
 from conav.core.config import TeamConfig, noise_preset
-from conav.eval.episode import scene_assets, start_episode
+from conav.eval.episode import run_episode
 from conav.mapping.freespace_kernels import (
     flying_pixel_mask,
     front_ghost_cells,
@@ -156,10 +154,6 @@ def test_kernels_match_on_every_frame_of_a_noisy_episode(monkeypatch: pytest.Mon
     cfg.map.outlier_filter = True
     cfg.max_steps = 25
     spec, episode = load_episodes("procedural:100", 1, seed=0)[0]
-    assets = scene_assets(spec, cfg.robot.radius, cfg.robot.height)
-    run = start_episode(assets, episode, copy.deepcopy(cfg))
-    obs = run.observations
-    while not run.sim.episode_over:
-        obs = run.sim.step(run.agent.act(obs))
+    run_episode(spec, episode, cfg)
     assert calls["hist"] >= 40 and calls["near"] >= 40
     assert calls["ghost"] > 0 and calls["fly"] > 0, calls

@@ -4,7 +4,6 @@ episode, as the team map calls them."""
 
 from __future__ import annotations
 
-import copy
 import math
 
 import numpy as np
@@ -13,7 +12,7 @@ import pytest
 import conav.mapping.projection as projection
 import conav.mapping.voxels as voxels
 from conav.core.config import TeamConfig, noise_preset
-from conav.eval.episode import scene_assets, start_episode
+from conav.eval.episode import run_episode
 from conav.mapping.point_kernels import back_project, count_hits, locate_points
 from conav.sim.datasets.sources import load_episodes
 
@@ -113,9 +112,5 @@ def test_kernels_match_on_every_frame_of_a_noisy_episode(monkeypatch: pytest.Mon
     cfg.map.outlier_filter = True
     cfg.max_steps = 20
     spec, episode = load_episodes("procedural-large:100", 1, seed=0)[0]
-    assets = scene_assets(spec, cfg.robot.radius, cfg.robot.height)
-    run = start_episode(assets, episode, copy.deepcopy(cfg))
-    obs = run.observations
-    while not run.sim.episode_over:
-        obs = run.sim.step(run.agent.act(obs))
+    run_episode(spec, episode, cfg)
     assert calls["project"] >= 30 and calls["locate"] >= 30, calls

@@ -14,14 +14,13 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 from numpy.typing import NDArray
 
-_jit = numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
+from conav.core.compiled import kernel
 
 
-@_jit
+@kernel
 def scan_histogram(
     x: NDArray[np.float32],
     y: NDArray[np.float32],
@@ -54,7 +53,7 @@ def scan_histogram(
         counts[k] += 1
 
 
-@_jit
+@kernel
 def front_ghost_cells(
     above: NDArray[np.int64], window: NDArray[np.int64], depth: int, front_share: float
 ) -> NDArray[np.bool_]:
@@ -75,7 +74,7 @@ def front_ghost_cells(
     return out
 
 
-@_jit
+@kernel
 def nearest_range_per_cell(
     local: NDArray[np.int64], x: NDArray[np.float64], y: NDArray[np.float64], px: float, py: float, span: int
 ) -> NDArray[np.float64]:
@@ -101,7 +100,7 @@ def nearest_range_per_cell(
     return nearest
 
 
-@_jit
+@kernel
 def flying_pixel_mask(d: NDArray[np.float32], jump: np.float32) -> NDArray[np.bool_]:
     """``freespace.flying_pixels`` of a contiguous float32 depth image (its docstring gives the rule)."""
     h, w = d.shape

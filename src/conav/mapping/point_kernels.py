@@ -1,6 +1,6 @@
-"""Compiled loops of back-projection and voxel location (``FrameProjector.project`` and
-``VoxelLayout.locate`` document what they compute): one pass over a frame's points each, instead of a
-dozen whole-array numpy passes.
+"""Compiled loops of back-projection, voxel location and hit counting (``FrameProjector.project``,
+``VoxelLayout.locate`` and ``VoxelMap.integrate`` document what they compute): one pass over a frame's
+points each, instead of a dozen whole-array numpy passes.
 
 The float32 (or float64) operations are numpy's, in numpy's order, so the points, cells and layers are
 bit for bit the same; ``tests/test_point_kernels.py`` checks that against the numpy formulation.
@@ -9,14 +9,13 @@ Compiled code is cached on disk after the first call of a process.
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 from numpy.typing import NDArray
 
-_jit = numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
+from conav.core.compiled import kernel
 
 
-@_jit
+@kernel
 def back_project(
     depth: NDArray[np.float32],
     pixels: NDArray[np.intp],
@@ -44,7 +43,7 @@ def back_project(
     return x, y, z
 
 
-@_jit
+@kernel
 def locate_points(
     x: NDArray[np.floating],
     y: NDArray[np.floating],
@@ -79,7 +78,7 @@ def locate_points(
     return keep[:m], cell[:m], layer[:m]
 
 
-@_jit
+@kernel
 def count_hits(
     hits: NDArray[np.uint8], owner: NDArray[np.int32], voxels: NDArray[np.int64]
 ) -> tuple[NDArray[np.uint8], NDArray[np.intp]]:

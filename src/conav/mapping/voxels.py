@@ -110,7 +110,8 @@ class VoxelMap:
     def integrate(self, voxels: NDArray[np.int64]) -> VoxelUpdate:
         """Count one frame's hits at ``voxels`` (one entry per point, duplicates allowed).
 
-        A voxel hit by several points of one frame gains one hit (fancy assignment writes once).
+        A voxel hit by several points of one frame gains one hit: every point reads the count from
+        before the frame.
         """
         h, new = count_hits(self.hits, self._owner, np.asarray(voxels, np.int64))
         self.voxel_count += int(len(new))

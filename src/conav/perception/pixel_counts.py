@@ -4,12 +4,13 @@ frame instead of a mask, a gather and a ``bincount`` (the same counts; about a m
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from conav.core.compiled import kernel
 
-@numba.njit(cache=True, nogil=True, boundscheck=False)
+
+@kernel
 def visible_instance_counts(
     instance: NDArray[np.integer], depth: NDArray[np.floating], n: int
 ) -> NDArray[np.int64]:

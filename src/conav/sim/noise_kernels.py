@@ -14,10 +14,10 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from conav.core.compiled import kernel
+
 #: fixed-point unit of the colour kernel's Gaussian draws (int16: |draw| < 32 sigma)
 NOISE_ONE = 1024
-
-_jit = numba.njit(cache=True, nogil=True, error_model="numpy", boundscheck=False)
 
 
 @numba.njit(inline="always", error_model="numpy")
@@ -39,7 +39,7 @@ def _keep(
     return is_edge, (c > np.float32(0.0)) & (not grazing)
 
 
-@_jit
+@kernel
 def depth_noise(
     zp: NDArray[np.float32],
     noise: NDArray[np.float32],
@@ -83,7 +83,7 @@ def depth_noise(
     return count
 
 
-@_jit
+@kernel
 def edge_surfaces(
     z: NDArray[np.float32], idx: NDArray[np.int64]
 ) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
@@ -105,7 +105,7 @@ def edge_surfaces(
     return near, far
 
 
-@_jit
+@kernel
 def colour_noise(
     img: NDArray[np.uint8],
     noise: NDArray[np.int16],
