@@ -116,19 +116,20 @@ def main() -> None:
         renderers["before"] = _base_renderer_class(args.base)(assets.scene)
     render_s: list[float] = []
 
-    def timed(renderer: Any) -> Any:
-        render = renderer.render
-
-        def timed_render(*a: Any, **kw: Any) -> Any:
+    def timed(method: Any) -> Any:
+        def timed_call(*a: Any, **kw: Any) -> Any:
             t0 = time.perf_counter()
-            out = render(*a, **kw)
+            out = method(*a, **kw)
             render_s.append(time.perf_counter() - t0)
             return out
 
-        return timed_render
+        return timed_call
 
     for renderer in set(renderers.values()):
-        renderer.render = timed(renderer)
+        # a renderer that begins frames in the background is timed up to the hand-over (the wait for the
+        # frame then falls in the stage that first uses it, perception)
+        name = "begin" if hasattr(renderer, "_read_back") else "render"
+        setattr(renderer, name, timed(getattr(renderer, name)))
     res: dict[str, dict[str, list[float]]] = {k: {s: [] for s in STAGES} for k in ("before", "after")}
     for rep in range(args.reps):
         for side in ("before", "after") if rep % 2 == 0 else ("after", "before"):
@@ -149,6 +150,7 @@ def main() -> None:
         b = float(np.median(res["before"][stage])) * 1e3
         a = float(np.median(res["after"][stage])) * 1e3
         print(f"| {stage} | {b:.2f} | {a:.2f} | {a / b:.3f} |")
+    print(f"\n{len(res['before']['step'])} + {len(res['after']['step'])} team steps")
 
 
 if __name__ == "__main__":

@@ -7,7 +7,8 @@
 - ``houses/`` procedural house families: floor plans, room types, furniture models and their placement;
 - ``scenes/`` scene specs (``procedural:7``, mesh paths), scan loaders (HM3D, meshes), export in HM3D layout;
 - ``navigability.py`` the navigability grid and geodesic distances; ``motion.py`` actuation noise and
-  localisation; ``noise.py`` / ``noise_kernels.py`` sensor noise;
+  localisation; ``noise.py`` / ``noise_kernels.py`` sensor noise; ``frame_chain.py`` a step's frames,
+  each rendered while the team loop uses the one before;
 - ``datasets/`` ObjectNav episodes: generation, Habitat dataset reading and writing, statistics;
 - ``env.py`` N-robot stepping with collisions, on top of all of them.
 

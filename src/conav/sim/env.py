@@ -15,6 +15,7 @@ has its own generators, seeded from the episode seed.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 
@@ -25,6 +26,7 @@ from conav.core.config import TeamConfig
 from conav.core.errors import InputError
 from conav.core.geometry import wrap_angle
 from conav.core.types import Action, Episode, Observation, Pose
+from conav.sim.frame_chain import DeferredObservation, FrameChain, FrameRequest
 from conav.sim.motion import ActuationNoise, Localiser, Motion
 from conav.sim.navigability import NavGrid
 from conav.sim.noise import SensorNoise
@@ -84,8 +86,9 @@ class MultiRobotSim:
         self._localisers: list[Localiser] = []
         self._sensors: list[SensorNoise] = []
         self._start = (0.0, 0.0)
-        #: ground-truth instance-id image of each robot's current frame (kept here, not in observations)
-        self._instances: list[NDArray[np.int32]] = []
+        #: the current step's frames, with each robot's ground-truth instance-id image (kept here, not in
+        #: observations)
+        self._chain: FrameChain | None = None
 
     # ------------------------------------------------------------ properties
     @property
@@ -117,14 +120,15 @@ class MultiRobotSim:
         """The ground-truth instance-id image of the frame ``obs`` came from (the oracle detector's
         :data:`conav.core.types.InstanceSource`); only the current step's frames are kept."""
         rid = obs.robot_id
-        if not 0 <= rid < len(self._instances):
-            raise InputError(f"simulator: no robot {rid} (team of {len(self._instances)})")
+        team = 0 if self._chain is None else len(self._chain.instances)
+        if self._chain is None or not 0 <= rid < team:
+            raise InputError(f"simulator: no robot {rid} (team of {team})")
         if obs.step != self._step:
             raise InputError(
                 f"simulator: instance image of step {obs.step} asked for at step {self._step} (only the "
                 "current frame is kept)"
             )
-        return self._instances[rid]
+        return self._chain.instance(rid)
 
     @property
     def believed_poses(self) -> list[Pose]:
@@ -298,36 +302,43 @@ class MultiRobotSim:
 
     # ----------------------------------------------------------- observation
     def _observe(self) -> list[Observation]:
+        """This step's observations; their frames are rendered one after another as they are used
+        (:mod:`conav.sim.frame_chain`)."""
         assert self._episode is not None
+        self._settle()
         sc = self.config.sensor
         intr = sc.intrinsics
         cam_h = self.config.robot.camera_height
-        out = []
-        self._instances = []
-        for i, pose in enumerate(self._poses):
-            frame = self.renderer.render(
-                pose, cam_h, self._pitches[i], intr, min_depth=sc.min_depth, max_depth=sc.max_depth
+        requests = [
+            FrameRequest(pose, cam_h, self._pitches[i], intr, sc.min_depth, sc.max_depth)
+            for i, pose in enumerate(self._poses)
+        ]
+        chain = FrameChain(self.renderer, requests, self._sensors)
+        self._chain = chain
+        out: list[Observation] = []
+        for i in range(len(requests)):
+            obs = DeferredObservation(
+                robot_id=i,
+                step=self._step,
+                rgb=None,  # type: ignore[arg-type]
+                depth=None,  # type: ignore[arg-type]
+                pose=self._believed[i],
+                camera_height=cam_h,
+                camera_pitch=self._pitches[i],
+                intrinsics=intr,
+                target_category=self._episode.object_category,
+                collided=self._collided[i],
             )
-            self._instances.append(frame.instance)
-            rgb, depth = frame.rgb, frame.depth
-            if self._sensors[i].active:
-                rgb, depth = self._sensors[i].apply(rgb, depth)
-            out.append(
-                Observation(
-                    robot_id=i,
-                    step=self._step,
-                    rgb=rgb,
-                    depth=depth,
-                    pose=self._believed[i],
-                    camera_height=cam_h,
-                    camera_pitch=self._pitches[i],
-                    intrinsics=intr,
-                    target_category=self._episode.object_category,
-                    collided=self._collided[i],
-                )
-            )
+            obs._take = functools.partial(chain.take, i)
+            out.append(obs)
         return out
 
+    def _settle(self) -> None:
+        """Take the frames of the last step that nobody used (their noise draws happen in any case)."""
+        if self._chain is not None:
+            self._chain.finish()
+
     def close(self) -> None:
+        self._settle()
         if self._own_renderer:
             self.renderer.close()

@@ -9,6 +9,7 @@ fixed light), times a fixed-point brightness falloff with z-depth.
 from __future__ import annotations
 
 import abc
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,6 +36,22 @@ class RenderResult:
     instance: NDArray[np.int32]
 
 
+class PendingFrame:
+    """A frame that a renderer has begun: :meth:`result` waits for it and returns it (the same frame every
+    call)."""
+
+    def __init__(self, finish: Callable[[], RenderResult]) -> None:
+        self._finish: Callable[[], RenderResult] | None = finish
+        self._frame: RenderResult | None = None
+
+    def result(self) -> RenderResult:
+        if self._frame is None:
+            assert self._finish is not None
+            finish, self._finish = self._finish, None
+            self._frame = finish()
+        return self._frame
+
+
 class Renderer(abc.ABC):
     """Renders camera frames of one scene and casts arbitrary rays against it."""
 
@@ -57,6 +74,21 @@ class Renderer(abc.ABC):
         floor_z: float | None = None,
     ) -> RenderResult:
         """Frame of a camera at (pose.x, pose.y, floor_z + camera_height) looking along pose.yaw, pitch."""
+
+    def begin(
+        self,
+        pose: Pose,
+        camera_height: float,
+        pitch: float,
+        intrinsics: CameraIntrinsics,
+        min_depth: float = 0.5,
+        max_depth: float = 5.0,
+        floor_z: float | None = None,
+    ) -> PendingFrame:
+        """Start the frame of :meth:`render` and return it pending, so that the caller can work while it
+        is made (a backend that renders in the background overrides this; here it is made at once)."""
+        frame = self.render(pose, camera_height, pitch, intrinsics, min_depth, max_depth, floor_z)
+        return PendingFrame(lambda: frame)
 
     @abc.abstractmethod
     def cast(

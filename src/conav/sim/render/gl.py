@@ -19,6 +19,7 @@ Embree renderer built on first use.
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import threading
 from typing import TYPE_CHECKING, Any
 
@@ -28,7 +29,14 @@ from numpy.typing import NDArray
 from conav.core.errors import InputError
 from conav.core.geometry import camera_rotation
 from conav.core.types import CameraIntrinsics, Pose
-from conav.sim.render.base import FALLOFF, Renderer, RenderResult, face_shade_fixed, face_shading
+from conav.sim.render.base import (
+    FALLOFF,
+    PendingFrame,
+    Renderer,
+    RenderResult,
+    face_shade_fixed,
+    face_shading,
+)
 from conav.sim.render.embree import EmbreeRenderer
 from conav.sim.render.gl_shaders import FLAT_FRAGMENT, FLAT_VERTEX, TEXTURED_FRAGMENT, TEXTURED_VERTEX
 from conav.sim.scene import Scene
@@ -55,6 +63,28 @@ def _import_moderngl() -> Any:
             "renderer backend 'gl' needs the Python package 'moderngl' (pip install moderngl)"
         ) from exc
     return moderngl
+
+
+def _gl_flush_function() -> Any:
+    """``glFlush`` of the GL dispatch library (moderngl has no flush of its own), or None without one."""
+    for name in ("libOpenGL.so.0", "libGL.so.1"):
+        with contextlib.suppress(OSError, AttributeError):
+            return ctypes.CDLL(name).glFlush
+    return None  # pragma: no cover - every Mesa installation has one of them
+
+
+_GL_FLUSH: Any = None
+_GL_FLUSH_LOADED = False
+
+
+def _flush() -> None:
+    """Hand the draws issued so far to the rasteriser threads now (the current context's ``glFlush``),
+    so that a frame rasterises while the caller works; without it they start at the read-back."""
+    global _GL_FLUSH, _GL_FLUSH_LOADED
+    if not _GL_FLUSH_LOADED:
+        _GL_FLUSH, _GL_FLUSH_LOADED = _gl_flush_function(), True
+    if _GL_FLUSH is not None:
+        _GL_FLUSH()
 
 
 def create_context() -> moderngl.Context:
@@ -162,10 +192,11 @@ class GLRenderer(Renderer):
     def __init__(self, scene: Scene, threads: int = 2) -> None:
         super().__init__(scene, threads)
         self._embree: EmbreeRenderer | None = None
-        self._lock = threading.Lock()
+        self._lock = threading.RLock()
         self._ctx = create_context()
         self._targets: dict[tuple[int, int], _Target] = {}
         self._closed = False
+        self._in_flight: PendingFrame | None = None
         self._buffers: list[Any] = []
         self._batches: list[_Batch] = []
         with self._ctx:
@@ -283,6 +314,21 @@ class GLRenderer(Renderer):
         max_depth: float = 5.0,
         floor_z: float | None = None,
     ) -> RenderResult:
+        return self.begin(pose, camera_height, pitch, intrinsics, min_depth, max_depth, floor_z).result()
+
+    def begin(
+        self,
+        pose: Pose,
+        camera_height: float,
+        pitch: float,
+        intrinsics: CameraIntrinsics,
+        min_depth: float = 0.5,
+        max_depth: float = 5.0,
+        floor_z: float | None = None,
+    ) -> PendingFrame:
+        """Issue the frame's draws and let llvmpipe's threads rasterise it while the caller goes on; its
+        read-back waits for them. One frame is in flight at a time: a frame begun before the last one was
+        taken reads that one back first (the same framebuffer is drawn into)."""
         fz = self.scene.floor_z if floor_z is None else floor_z
         cam = np.array([pose.x, pose.y, fz + camera_height])
         rot = camera_rotation(pose.yaw, pitch)
@@ -297,17 +343,33 @@ class GLRenderer(Renderer):
         # GL uniforms are column-major
         view_bytes = view.T.astype(np.float32).tobytes()
         proj_bytes = projection(intrinsics).T.astype(np.float32).tobytes()
+        with self._lock:
+            if self._closed:
+                raise InputError("renderer: render() after close()")
+            if self._in_flight is not None:
+                self._in_flight.result()
+            with self._ctx:
+                self._draw(intrinsics, view_bytes, proj_bytes, min_depth, max_depth, ranges)
+                _flush()
+            frame = PendingFrame(lambda: self._read_back(intrinsics))
+            self._in_flight = frame
+        return frame
+
+    def _read_back(self, intrinsics: CameraIntrinsics) -> RenderResult:
+        """The frame in the framebuffer of ``intrinsics`` (waits for its rasterisation)."""
         h, w = intrinsics.height, intrinsics.width
         rgb = np.empty((h, w, 3), np.uint8)
         depth = np.empty((h, w), np.float32)
         instance = np.empty((h, w), np.int32)
         with self._lock:
             if self._closed:
-                raise InputError("renderer: render() after close()")
+                raise InputError("renderer: a frame read back after close()")
+            self._in_flight = None
             with self._ctx:
-                self._draw(
-                    intrinsics, view_bytes, proj_bytes, min_depth, max_depth, ranges, rgb, depth, instance
-                )
+                fbo = self._target(intrinsics).fbo
+                fbo.read_into(rgb, components=3, attachment=0, alignment=1, dtype="u1")
+                fbo.read_into(depth, components=1, attachment=1, alignment=1, dtype="f4")
+                fbo.read_into(instance, components=1, attachment=2, alignment=1, dtype="i4")
         return RenderResult(rgb, depth, instance)
 
     @staticmethod
@@ -331,11 +393,8 @@ class GLRenderer(Renderer):
         min_depth: float,
         max_depth: float,
         ranges: list[list[tuple[int, int]]],
-        rgb: NDArray[np.uint8],
-        depth: NDArray[np.float32],
-        instance: NDArray[np.int32],
     ) -> None:
-        """Draw into the framebuffer of ``intrinsics`` and read it back (context current, lock held)."""
+        """Draw into the framebuffer of ``intrinsics`` (context current, lock held)."""
         w, h = intrinsics.width, intrinsics.height
         target = self._target(intrinsics)
         fbo = target.fbo
@@ -356,9 +415,6 @@ class GLRenderer(Renderer):
                 batch.texture.use(location=0)
             for first, count in runs:
                 batch.vao.render(vertices=count, first=first)
-        fbo.read_into(rgb, components=3, attachment=0, alignment=1, dtype="u1")
-        fbo.read_into(depth, components=1, attachment=1, alignment=1, dtype="f4")
-        fbo.read_into(instance, components=1, attachment=2, alignment=1, dtype="i4")
 
     def _caster(self) -> EmbreeRenderer:
         with self._lock:
