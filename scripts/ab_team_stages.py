@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-STAGES = ("render", "perception", "map_update", "frontiers", "local_plan", "step")
+STAGES = ("render", "frame_wait", "perception", "map_update", "frontiers", "local_plan", "step")
 
 
 def _load_base(base: Path, module: str) -> Any:
@@ -140,16 +140,17 @@ def main() -> None:
             agent, step_s, _ = bench._run_steps(assets, episode, cfg, args.steps)
             res[side]["render"] += render_s
             for stage in STAGES[1:-1]:
-                res[side][stage] += list(getattr(agent.timings, stage))
+                res[side][stage] += list(getattr(agent.timings, stage, []))
             res[side]["step"] += step_s
     for owner, name, values in swaps:
         setattr(owner, name, values["after"])
     print("| stage | before ms | after ms | after/before |")
     print("|---|---:|---:|---:|")
     for stage in STAGES:
-        b = float(np.median(res["before"][stage])) * 1e3
-        a = float(np.median(res["after"][stage])) * 1e3
-        print(f"| {stage} | {b:.2f} | {a:.2f} | {a / b:.3f} |")
+        b = float(np.median(res["before"][stage])) * 1e3 if res["before"][stage] else float("nan")
+        a = float(np.median(res["after"][stage])) * 1e3 if res["after"][stage] else float("nan")
+        ratio = f"{a / b:.3f}" if b > 0 else "–"
+        print(f"| {stage} | {b:.2f} | {a:.2f} | {ratio} |")
     print(f"\n{len(res['before']['step'])} + {len(res['after']['step'])} team steps")
 
 

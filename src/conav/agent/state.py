@@ -12,6 +12,9 @@ from conav.core.interfaces import Assignment, Frontier, Goal, RobotState, Target
 class StepTimings:
     """Per-stage wall times (seconds) of the team loop, summed over an episode."""
 
+    #: waiting for an observation's images (a simulator renders a robot's frame while the loop works on
+    #: the robot before; zero for frames that are there already)
+    frame_wait: list[float] = field(default_factory=list)
     perception: list[float] = field(default_factory=list)
     map_update: list[float] = field(default_factory=list)
     frontiers: list[float] = field(default_factory=list)

@@ -243,6 +243,8 @@ class TeamAgent:
         assert self.team_map is not None
         robot = self.config.robot
         for obs in observations:
+            t_wait = time.perf_counter()
+            obs.ready()
             t0 = time.perf_counter()
             detections = self.detector.detect(obs)
             self._detections[obs.robot_id] = detections
@@ -251,6 +253,7 @@ class TeamAgent:
             if obs.collided:
                 self.team_map.mark_collision(obs.pose, robot.radius, robot.forward_step, obs.robot_id)
             t2 = time.perf_counter()
+            self.timings.frame_wait.append(t0 - t_wait)
             self.timings.perception.append(t1 - t0)
             self.timings.map_update.append(t2 - t1)
 

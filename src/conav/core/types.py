@@ -96,6 +96,10 @@ class Observation:
     target_category: str
     collided: bool = False
 
+    def ready(self) -> None:
+        """Wait until ``rgb`` and ``depth`` are there. A no-op here; the simulator's observations of a step
+        are rendered while the team loop works (``conav.sim.frame_chain``) and wait in this call."""
+
 
 #: where a ground-truth detector (the oracle) gets the instance-id image (int32, 0 = none) of an
 #: observation's frame; provided by the simulator side (see ``Observation``)

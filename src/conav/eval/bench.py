@@ -48,6 +48,20 @@ def _median_ms(values: list[float]) -> float:
     return float(np.median(values)) * 1000.0 if values else math.nan
 
 
+def speed_reference_ms(reps: int = 7) -> float:
+    """Median time of a fixed one-thread CPU task (sorting 200 000 seeded floats five times): how fast the
+    machine runs at the moment. A shared machine's speed drifts by up to 1.8x within minutes (other
+    tenants, clock changes), so a bench figure is read beside the reference taken with it."""
+    data = np.random.default_rng(0).random(200_000)
+    times = []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        for _ in range(5):
+            np.sort(data, kind="quicksort")
+        times.append(time.perf_counter() - t0)
+    return _median_ms(times)
+
+
 def _bench_render(assets: Any, cfg: TeamConfig, start: Pose, frames: int) -> dict[str, float]:
     from conav.core.config import SensorConfig
 
@@ -156,6 +170,7 @@ def run_bench(
         "scene": scene_spec,
         "scene_setup_s": round(setup_s, 3),
     }
+    report["reference_ms_start"] = speed_reference_ms()
     report["render_backend"] = type(assets.renderer).__name__
     report.update(_bench_render(assets, cfg, start, 11 if quick else 31))
     if not isinstance(assets.renderer, EmbreeRenderer):
@@ -179,6 +194,7 @@ def run_bench(
         report["profile"] = str(profile)
     t = agent.timings
     n = cfg.robots
+    report["frame_wait_ms"] = _median_ms(t.frame_wait)
     report["perception_ms"] = _median_ms(t.perception)
     report["map_update_ms"] = _median_ms(t.map_update)
     report["frontiers_ms"] = _median_ms(t.frontiers)
@@ -213,6 +229,7 @@ def run_bench(
         from conav.ros.bench import run_ros_bench
 
         report.update(run_ros_bench(steps=40 if quick else 100))
+    report["reference_ms_end"] = speed_reference_ms()
     report = {k: (round(v, 3) if isinstance(v, float) else v) for k, v in report.items()}
     report["budgets"] = BUDGETS
     report["within_budget"] = {
@@ -233,6 +250,7 @@ def format_report(report: dict[str, Any]) -> str:
         ("render_ms", "render 640x480 RGB-D + instance", "ms"),
         ("render_ms_320", "render 320x240", "ms"),
         ("render_ms_embree", "render 640x480, Embree ray casting", "ms"),
+        ("frame_wait_ms", "waiting for a frame per robot-step", "ms"),
         ("perception_ms", "perception (oracle) per frame", "ms"),
         ("map_update_ms", "map update per robot-step", "ms"),
         ("frontiers_ms", "frontier extraction", "ms"),
@@ -267,6 +285,12 @@ def format_report(report: dict[str, Any]) -> str:
         )
     if report.get("ros_skipped"):
         lines.append(f"  ROS 2 figure skipped: {report['ros_skipped']}")
+    if "reference_ms_start" in report:
+        lines.append(
+            f"  {'speed reference, start / end':<40} {report['reference_ms_start']:>9.3f} / "
+            f"{report.get('reference_ms_end', float('nan')):.3f} ms  (a fixed 1-thread sort; lower = faster "
+            "machine)"
+        )
     sc = report.get("scaling", {})
     lines.append("  team step by robots: " + ", ".join(f"{k}: {v:.1f} ms" for k, v in sc.items()))
     return "\n".join(lines)

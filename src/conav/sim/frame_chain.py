@@ -11,6 +11,7 @@ frames at once.
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -42,6 +43,9 @@ class DeferredObservation(Observation):
     _take: Callable[[], tuple[NDArray[np.uint8], NDArray[np.float32]]] | None = None
     _rgb: NDArray[np.uint8] | None = None
     _depth: NDArray[np.float32] | None = None
+
+    def ready(self) -> None:
+        self._resolve()
 
     def _resolve(self) -> None:
         if self._take is not None:
@@ -92,6 +96,7 @@ class FrameChain:
         self._images: list[tuple[NDArray[np.uint8], NDArray[np.float32]] | None] = [None] * len(requests)
         self.instances: list[NDArray[np.int32] | None] = [None] * len(requests)
         self._next = 0
+        self._lock = threading.Lock()
         if requests:
             self._begin_next()
 
@@ -106,9 +111,10 @@ class FrameChain:
     def take(self, robot: int) -> tuple[NDArray[np.uint8], NDArray[np.float32]]:
         """Robot ``robot``'s rgb and depth (sensor noise applied). Frames are begun in robot order, one
         in flight: asking for a later robot first takes the earlier ones."""
-        while self._images[robot] is None:
-            # frames 0 .. next-2 are taken; frame next-1 is the one in flight
-            self._take_in_flight()
+        with self._lock:
+            while self._images[robot] is None:
+                # frames 0 .. next-2 are taken; frame next-1 is the one in flight
+                self._take_in_flight()
         images = self._images[robot]
         assert images is not None
         return images
