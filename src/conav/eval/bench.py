@@ -40,6 +40,8 @@ BUDGETS = {
     "map_update_ms_noisy": 5.0,
     "map_update_growth_noisy": 1.3,
 }
+#: team steps between two timings of the speed reference during the bench episode
+REFERENCE_EVERY = 50
 #: budgets that are lower bounds (rates)
 MIN_BUDGETS = {"ros_loop_hz": 5.0}
 
@@ -50,7 +52,7 @@ def _median_ms(values: list[float]) -> float:
 
 def speed_reference_ms(reps: int = 7) -> float:
     """Median time of a fixed one-thread CPU task (sorting 200 000 seeded floats five times): how fast the
-    machine runs at the moment. A shared machine's speed drifts by up to 1.8x within minutes (other
+    machine runs at the moment. A shared machine's speed drifts by up to 2x within a minute (other
     tenants, clock changes), so a bench figure is read beside the reference taken with it."""
     data = np.random.default_rng(0).random(200_000)
     times = []
@@ -127,8 +129,12 @@ def _map_growth(map_update: list[float], robots: int, steps: int) -> float:
     return float(np.mean(late) / max(np.mean(early), 1e-9))
 
 
-def _run_steps(assets: Any, episode: Any, cfg: TeamConfig, steps: int) -> tuple[Any, list[float], float]:
-    """Run the team loop for ``steps`` steps; return the agent, per-step wall times, total seconds."""
+def _run_steps(
+    assets: Any, episode: Any, cfg: TeamConfig, steps: int, references: list[float] | None = None
+) -> tuple[Any, list[float], float]:
+    """Run the team loop for ``steps`` steps; return the agent, per-step wall times, total seconds. With
+    ``references``, the speed reference is timed every REFERENCE_EVERY steps, between steps (outside their
+    times), and appended there."""
     from conav.eval.episode import start_episode
 
     cfg = copy.deepcopy(cfg)
@@ -136,13 +142,18 @@ def _run_steps(assets: Any, episode: Any, cfg: TeamConfig, steps: int) -> tuple[
     t_begin = time.perf_counter()
     run = start_episode(assets, episode, cfg)
     sim, agent, obs = run.sim, run.agent, run.observations
-    step_times = []
+    step_times: list[float] = []
+    aside = 0.0  # seconds spent on the speed reference, left out of the total
     while not sim.episode_over:
+        if references is not None and len(step_times) % REFERENCE_EVERY == 0:
+            t_ref = time.perf_counter()
+            references.append(speed_reference_ms(reps=3))
+            aside += time.perf_counter() - t_ref
         t0 = time.perf_counter()
         actions = agent.act(obs)
         obs = sim.step(actions)
         step_times.append(time.perf_counter() - t0)
-    return agent, step_times, time.perf_counter() - t_begin
+    return agent, step_times, time.perf_counter() - t_begin - aside
 
 
 def run_bench(
@@ -184,7 +195,9 @@ def run_bench(
     prof = cProfile.Profile() if profile else None
     if prof:
         prof.enable()
-    agent, step_times, total = _run_steps(assets, episode, cfg, steps)
+    references: list[float] = []
+    agent, step_times, total = _run_steps(assets, episode, cfg, steps, references)
+    report["reference_ms"] = float(np.median(references))
     if prof is not None and profile is not None:
         prof.disable()
         profile.parent.mkdir(parents=True, exist_ok=True)
@@ -285,11 +298,11 @@ def format_report(report: dict[str, Any]) -> str:
         )
     if report.get("ros_skipped"):
         lines.append(f"  ROS 2 figure skipped: {report['ros_skipped']}")
-    if "reference_ms_start" in report:
+    if "reference_ms" in report:
         lines.append(
-            f"  {'speed reference, start / end':<40} {report['reference_ms_start']:>9.3f} / "
-            f"{report.get('reference_ms_end', float('nan')):.3f} ms  (a fixed 1-thread sort; lower = faster "
-            "machine)"
+            f"  {'speed reference during the episode':<40} {report['reference_ms']:>9.3f} ms  (start "
+            f"{report['reference_ms_start']:.3f}, end {report.get('reference_ms_end', float('nan')):.3f}; a "
+            "fixed 1-thread sort, lower = faster machine)"
         )
     sc = report.get("scaling", {})
     lines.append("  team step by robots: " + ", ".join(f"{k}: {v:.1f} ms" for k, v in sc.items()))
