@@ -151,7 +151,11 @@ def main() -> None:
         a = float(np.median(res["after"][stage])) * 1e3 if res["after"][stage] else float("nan")
         ratio = f"{a / b:.3f}" if b > 0 else "–"
         print(f"| {stage} | {b:.2f} | {a:.2f} | {ratio} |")
-    print(f"\n{len(res['before']['step'])} + {len(res['after']['step'])} team steps")
+    mb, ma = (float(np.mean(res[k]["local_plan"])) * 1e3 for k in ("before", "after"))
+    sb, sa = (float(np.mean(res[k]["step"])) * 1e3 for k in ("before", "after"))
+    print(f"\nmeans: local planning {mb:.2f} -> {ma:.2f} ms ({ma / mb:.3f}), ", end="")
+    print(f"team step {sb:.2f} -> {sa:.2f} ms ({sa / sb:.3f})")
+    print(f"{len(res['before']['step'])} + {len(res['after']['step'])} team steps")
 
 
 if __name__ == "__main__":

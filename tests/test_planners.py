@@ -397,6 +397,44 @@ def test_clearance_slows_paths_near_walls_only() -> None:
     assert slow.value((30, 6)) > plain.value((30, 6)) + 0.05  # next to the wall
 
 
+def _rooms_grid(rng: np.random.Generator, shape: tuple[int, int]) -> np.ndarray:
+    """A traversible grid with random walls (horizontal and vertical runs) and blobs."""
+    trav = np.ones(shape, bool)
+    for _ in range(12):
+        r, c = int(rng.integers(0, shape[0])), int(rng.integers(0, shape[1]))
+        length = int(rng.integers(10, 60))
+        if rng.random() < 0.5:
+            trav[r, c : c + length] = False
+        else:
+            trav[r : r + length, c] = False
+    for _ in range(20):
+        r, c = int(rng.integers(0, shape[0] - 4)), int(rng.integers(0, shape[1] - 4))
+        trav[r : r + 4, c : c + 4] = False
+    return trav
+
+
+def test_banded_march_of_a_window_is_the_march_of_the_whole_crop() -> None:
+    """A march with a band covers only the window the band can reach; its values are bit for bit those
+    of marching the whole crop, with and without the clearance speed (which is computed on the whole crop)."""
+    from conav.planning import geodesic
+
+    rng = np.random.default_rng(5)
+    windowed = 0
+    for k in range(24):
+        trav = _rooms_grid(rng, (150, 190))
+        n = int(rng.integers(1, 4))
+        src = np.stack([rng.integers(40, 110, n), rng.integers(40, 150, n)], axis=1).astype(np.int64)
+        trav[src[:, 0], src[:, 1]] = True
+        band = float(rng.uniform(0.5, 2.5))
+        clearance = 0.25 if k % 2 else 0.0
+        whole = geodesic._march(trav, src, RES, band, clearance, window=False)
+        part = geodesic._march(trav, src, RES, band, clearance)
+        windowed += geodesic._band_window(trav.shape, src, RES, band) is not None
+        assert np.array_equal(whole, part), (k, band, clearance)
+        assert np.isfinite(whole).sum() > 10
+    assert windowed >= 20  # the window was smaller than the crop, so the test compared something
+
+
 def test_open_around_frees_the_robot_but_not_obstacles() -> None:
     from conav.planning.geodesic import inflate, open_around
 

@@ -213,18 +213,76 @@ def compute_field(
 
 
 def _march(
-    free: NDArray[np.bool_], src: NDArray[np.int64], dx: float, max_dist: float | None, clearance: float
+    free: NDArray[np.bool_],
+    src: NDArray[np.int64],
+    dx: float,
+    max_dist: float | None,
+    clearance: float,
+    window: bool = True,
 ) -> NDArray[np.float64]:
-    """scikit-fmm distance (or clearance-weighted travel time) from ``src`` cells over ``free``."""
-    phi = np.ones(free.shape)
-    phi[src[:, 0], src[:, 1]] = 0.0
+    """scikit-fmm distance (or clearance-weighted travel time) from ``src`` cells over ``free``.
+
+    With a band (``max_dist``) only the window the band can reach is marched (``window``): the sources'
+    box grown by the band and a margin. The speed is still computed on the whole of ``free``, because
+    OpenCV's distance transform gives float32 distances that differ in the last bit with the image's
+    size; so the values are bit for bit those of marching everything (marching order and arithmetic do
+    not depend on cells the band never reaches: a travel time is at least the distance, at least the
+    straight-line distance)."""
     if free.all() and len(src) == free.size:
         return np.zeros(free.shape)
-    kwargs = {} if max_dist is None else {"narrow": float(max_dist)}
-    masked = np.ma.MaskedArray(phi, ~free)
+    speed = None
     if clearance > 0.0:
         near = cv2.distanceTransform(free.view(np.uint8), cv2.DIST_L2, 3) * dx
         speed = 1.0 / (1.0 + np.clip((clearance - near) / clearance, 0.0, 1.0))
+    box = _band_window(free.shape, src, dx, max_dist) if window else None
+    if box is None:
+        return _march_crop(free, src, dx, max_dist, speed)
+    r0, r1, c0, c1 = box
+    out = np.full(free.shape, np.inf)
+    out[r0:r1, c0:c1] = _march_crop(
+        np.ascontiguousarray(free[r0:r1, c0:c1]),
+        src - np.array([r0, c0]),
+        dx,
+        max_dist,
+        None if speed is None else np.ascontiguousarray(speed[r0:r1, c0:c1]),
+    )
+    return out
+
+
+#: cells beyond the band's reach that a windowed march keeps (first-order fast marching never
+#: under-estimates a straight-line distance by a whole cell; two cells leave room)
+WINDOW_MARGIN_CELLS = 2
+
+
+def _band_window(
+    shape: tuple[int, ...], src: NDArray[np.int64], dx: float, max_dist: float | None
+) -> Box | None:
+    """The part of a grid of ``shape`` that a march from ``src`` stopped at ``max_dist`` can reach, or
+    None when that is (nearly) all of it."""
+    if max_dist is None or not math.isfinite(max_dist):
+        return None
+    reach = int(math.ceil(max_dist / dx)) + WINDOW_MARGIN_CELLS
+    rows, cols = int(shape[0]), int(shape[1])
+    r0, r1 = max(0, int(src[:, 0].min()) - reach), min(rows, int(src[:, 0].max()) + reach + 1)
+    c0, c1 = max(0, int(src[:, 1].min()) - reach), min(cols, int(src[:, 1].max()) + reach + 1)
+    if (r1 - r0) * (c1 - c0) > 0.9 * rows * cols:
+        return None
+    return r0, r1, c0, c1
+
+
+def _march_crop(
+    free: NDArray[np.bool_],
+    src: NDArray[np.int64],
+    dx: float,
+    max_dist: float | None,
+    speed: NDArray[np.float64] | None,
+) -> NDArray[np.float64]:
+    """One scikit-fmm march over all of ``free`` (``speed``: travel time instead of distance)."""
+    phi = np.ones(free.shape)
+    phi[src[:, 0], src[:, 1]] = 0.0
+    kwargs = {} if max_dist is None else {"narrow": float(max_dist)}
+    masked = np.ma.MaskedArray(phi, ~free)
+    if speed is not None:
         dist = skfmm.travel_time(masked, speed, dx=dx, order=1, **kwargs)
     else:
         dist = skfmm.distance(masked, dx=dx, order=1, **kwargs)
