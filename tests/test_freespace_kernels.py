@@ -10,8 +10,10 @@ import pytest
 
 import conav.mapping.freespace as freespace
 from conav.core.config import TeamConfig, noise_preset
+from conav.core.geometry import MapGeometry
 from conav.eval.episode import run_episode
 from conav.mapping.freespace_kernels import (
+    carved_cells,
     flying_pixel_mask,
     front_ghost_cells,
     nearest_range_per_cell,
@@ -64,7 +66,35 @@ def numpy_flying(d, jump):  # type: ignore[no-untyped-def]
     return edge & ~(supported | (close >= 2))
 
 
+def numpy_carve(bound, cos_a, sin_a, s, px, py, ox, oy, res, rows, cols):  # type: ignore[no-untyped-def]
+    geometry = MapGeometry(origin_x=ox, origin_y=oy, resolution=res, rows=rows, cols=cols)
+    bi, si = np.nonzero(s[None, :] <= bound[:, None])
+    r, c = geometry.world_to_cell(px + cos_a[bi] * s[si], py + sin_a[bi] * s[si])
+    inside = geometry.inside(r, c)
+    return np.asarray(r[inside] * geometry.cols + c[inside], dtype=np.int64)
+
+
 # -------------------------------------------------------------------------------------------- synthetic
+def test_carved_cells_match_on_cell_boundaries_and_grid_edges() -> None:
+    """Samples that land exactly on cell boundaries (axis-aligned bins from a pose on a boundary), bins
+    whose bound falls on a sample, and samples off every side of the grid."""
+    res = 0.05
+    ang = np.array([0.0, np.pi / 2, np.pi, -np.pi / 2, 0.3, 2.5, -2.0])
+    s = np.arange(0.3, 3.0 + 1e-9, res)
+    bound = np.array([3.0, s[17], 1.2, 0.0, 2.75, 3.0, 0.31])
+    cases = [(1.0, 1.0, 0.0, 0.0, 80, 80), (0.05, 2.95, 0.0, 0.0, 60, 70), (2.0, 0.5, 0.0, 0.0, 30, 90)]
+    # and a map whose origin is not a whole number of metres (as a team map centred on its start)
+    cases += [(0.0337, -0.4121, -11.975, -12.025, 480, 480), (7.31, 3.3, 5.0173, 1.2, 90, 70)]
+    dropped = 0
+    for px, py, ox, oy, rows, cols in cases:
+        args = (bound, np.cos(ang), np.sin(ang), s, px, py, ox, oy, res, rows, cols)
+        got, want = carved_cells(*args), numpy_carve(*args)
+        assert got.dtype == np.int64 and np.array_equal(got, want)
+        assert len(want) > 0
+        dropped += int(len(want) < np.count_nonzero(s[None, :] <= bound[:, None]))
+    assert dropped >= 2  # samples off the grid were left out
+
+
 def test_histogram_matches_on_points_at_cell_boundaries() -> None:
     rng = np.random.default_rng(3)
     n, n_r, nb = 50_000, 102, 158
@@ -116,7 +146,7 @@ def test_flying_pixels_match_with_holes_and_borders(holes: float) -> None:
 
 # ------------------------------------------------------------------------- every frame of a noisy episode
 def test_kernels_match_on_every_frame_of_a_noisy_episode(monkeypatch: pytest.MonkeyPatch) -> None:
-    calls = {"hist": 0, "ghost": 0, "near": 0, "fly": 0}
+    calls = {"hist": 0, "ghost": 0, "near": 0, "fly": 0, "carve": 0}
 
     def hist(x, y, px, py, inv_res, n_r, offset, pixels, above, size, key, counts):  # type: ignore[no-untyped-def]
         scan_histogram(x, y, px, py, inv_res, n_r, offset, pixels, above, size, key, counts)
@@ -136,6 +166,12 @@ def test_kernels_match_on_every_frame_of_a_noisy_episode(monkeypatch: pytest.Mon
         calls["near"] += 1
         return out
 
+    def carve(*args):  # type: ignore[no-untyped-def]
+        out = carved_cells(*args)
+        assert np.array_equal(out, numpy_carve(*args))
+        calls["carve"] += int(len(out) > 0)
+        return out
+
     def fly(d, jump):  # type: ignore[no-untyped-def]
         out = flying_pixel_mask(d, jump)
         assert np.array_equal(out, numpy_flying(d, jump))
@@ -147,6 +183,7 @@ def test_kernels_match_on_every_frame_of_a_noisy_episode(monkeypatch: pytest.Mon
         ("front_ghost_cells", ghost),
         ("nearest_range_per_cell", near),
         ("flying_pixel_mask", fly),
+        ("carved_cells", carve),
     ):
         monkeypatch.setattr(freespace, name, fn)
     cfg = TeamConfig()
@@ -155,5 +192,5 @@ def test_kernels_match_on_every_frame_of_a_noisy_episode(monkeypatch: pytest.Mon
     cfg.max_steps = 25
     spec, episode = load_episodes("procedural:100", 1, seed=0)[0]
     run_episode(spec, episode, cfg)
-    assert calls["hist"] >= 40 and calls["near"] >= 40
+    assert calls["hist"] >= 40 and calls["near"] >= 40 and calls["carve"] >= 40
     assert calls["ghost"] > 0 and calls["fly"] > 0, calls

@@ -35,6 +35,7 @@ from numpy.typing import NDArray
 from conav.core.geometry import MapGeometry, camera_rotation, pixel_rays
 from conav.core.types import CameraIntrinsics, Pose
 from conav.mapping.freespace_kernels import (
+    carved_cells,
     flying_pixel_mask,
     front_ghost_cells,
     nearest_range_per_cell,
@@ -152,13 +153,13 @@ class FreeSpaceCarver:
             return np.empty(0, dtype=np.int64), ghosts
         s = np.arange(start, far + 1e-9, res)
         ang = centres + pose.yaw
-        ok = s[None, :] <= bound[:, None]
-        bi, si = np.nonzero(ok)
-        xs = pose.x + np.cos(ang)[bi] * s[si]
-        ys = pose.y + np.sin(ang)[bi] * s[si]
-        rows, cols = geometry.world_to_cell(xs, ys)
-        inside = geometry.inside(rows, cols)
-        return np.asarray(rows[inside] * geometry.cols + cols[inside], dtype=np.int64), ghosts
+        # the bins' directions come from numpy's cos and sin, as they always did (libm's may differ in a bit)
+        cells = carved_cells(
+            np.asarray(bound, np.float64), np.cos(ang), np.sin(ang), np.asarray(s, np.float64),
+            float(pose.x), float(pose.y), float(geometry.origin_x), float(geometry.origin_y),
+            float(geometry.resolution), int(geometry.rows), int(geometry.cols),
+        )  # fmt: skip
+        return cells, ghosts
 
 
 def edge_pixels(sampled_depth: NDArray[np.float32], jump: float) -> NDArray[np.bool_]:

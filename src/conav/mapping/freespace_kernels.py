@@ -150,3 +150,33 @@ def flying_pixel_mask(d: NDArray[np.float32], jump: np.float32) -> NDArray[np.bo
             if not supported and close < 2:
                 out[i, j] = True
     return out
+
+
+@kernel
+def carved_cells(
+    bound: NDArray[np.float64],
+    cos_a: NDArray[np.float64],
+    sin_a: NDArray[np.float64],
+    s: NDArray[np.float64],
+    px: float,
+    py: float,
+    origin_x: float,
+    origin_y: float,
+    res: float,
+    rows: int,
+    cols: int,
+) -> NDArray[np.int64]:
+    """Flat grid cells of the scan's samples, bin by bin: sample i of bin b (at ``px + cos_a[b] * s[i]``,
+    ``py + sin_a[b] * s[i]``) where ``s[i] <= bound[b]``, in the cell ``floor((x - origin_x) / res)``
+    (and so for y); samples off the grid are left out, duplicates kept."""
+    out = np.empty(bound.shape[0] * s.shape[0], dtype=np.int64)
+    n = 0
+    for b in range(bound.shape[0]):
+        for i in range(s.shape[0]):
+            if s[i] <= bound[b]:
+                col = np.int64(np.floor((px + cos_a[b] * s[i] - origin_x) / res))
+                row = np.int64(np.floor((py + sin_a[b] * s[i] - origin_y) / res))
+                if row >= 0 and row < rows and col >= 0 and col < cols:
+                    out[n] = row * cols + col
+                    n += 1
+    return out[:n]
