@@ -140,7 +140,7 @@ def main() -> None:
             agent, step_s, _ = bench._run_steps(assets, episode, cfg, args.steps)
             res[side]["render"] += render_s
             for stage in STAGES[1:-1]:
-                res[side][stage] += list(getattr(agent.timings, stage, []))
+                res[side][stage] += list(getattr(agent.timings, stage))
             res[side]["step"] += step_s
     for owner, name, values in swaps:
         setattr(owner, name, values["after"])

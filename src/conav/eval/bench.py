@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import copy
 import cProfile
+import functools
 import math
 import os
 import platform
@@ -20,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from conav.core.config import TeamConfig
 from conav.core.types import Pose
@@ -50,11 +52,16 @@ def _median_ms(values: list[float]) -> float:
     return float(np.median(values)) * 1000.0 if values else math.nan
 
 
+@functools.cache
+def _reference_data() -> NDArray[np.float64]:
+    return np.random.default_rng(0).random(200_000)
+
+
 def speed_reference_ms(reps: int = 7) -> float:
     """Median time of a fixed one-thread CPU task (sorting 200 000 seeded floats five times): how fast the
     machine runs at the moment. A shared machine's speed drifts by up to 2x within a minute (other
     tenants, clock changes), so a bench figure is read beside the reference taken with it."""
-    data = np.random.default_rng(0).random(200_000)
+    data = _reference_data()
     times = []
     for _ in range(reps):
         t0 = time.perf_counter()

@@ -263,8 +263,8 @@ def _band_window(
         return None
     reach = int(math.ceil(max_dist / dx)) + WINDOW_MARGIN_CELLS
     rows, cols = int(shape[0]), int(shape[1])
-    r0, r1 = max(0, int(src[:, 0].min()) - reach), min(rows, int(src[:, 0].max()) + reach + 1)
-    c0, c1 = max(0, int(src[:, 1].min()) - reach), min(cols, int(src[:, 1].max()) + reach + 1)
+    sources = (int(src[:, 0].min()), int(src[:, 0].max()) + 1, int(src[:, 1].min()), int(src[:, 1].max()) + 1)
+    r0, r1, c0, c1 = crop_box((rows, cols), sources, reach)
     if (r1 - r0) * (c1 - c0) > 0.9 * rows * cols:
         return None
     return r0, r1, c0, c1

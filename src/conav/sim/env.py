@@ -317,11 +317,10 @@ class MultiRobotSim:
         self._chain = chain
         out: list[Observation] = []
         for i in range(len(requests)):
-            obs = DeferredObservation(
+            obs = DeferredObservation.of_frame(
+                functools.partial(chain.take, i),
                 robot_id=i,
                 step=self._step,
-                rgb=None,  # type: ignore[arg-type]
-                depth=None,  # type: ignore[arg-type]
                 pose=self._believed[i],
                 camera_height=cam_h,
                 camera_pitch=self._pitches[i],
@@ -329,7 +328,6 @@ class MultiRobotSim:
                 target_category=self._episode.object_category,
                 collided=self._collided[i],
             )
-            obs._take = functools.partial(chain.take, i)
             out.append(obs)
         return out
 

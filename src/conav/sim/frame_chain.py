@@ -44,6 +44,15 @@ class DeferredObservation(Observation):
     _rgb: NDArray[np.uint8] | None = None
     _depth: NDArray[np.float32] | None = None
 
+    @classmethod
+    def of_frame(
+        cls, take: Callable[[], tuple[NDArray[np.uint8], NDArray[np.float32]]], **fields: Any
+    ) -> DeferredObservation:
+        """An observation with every field but the images, which ``take`` gives on first use."""
+        obs = cls(rgb=None, depth=None, **fields)  # type: ignore[arg-type]
+        obs._take = take
+        return obs
+
     def ready(self) -> None:
         self._resolve()
 
@@ -92,7 +101,7 @@ class FrameChain:
         self._renderer = renderer
         self._requests = requests
         self._sensors = sensors
-        self._pending: list[PendingFrame | None] = [None] * len(requests)
+        self._in_flight: PendingFrame | None = None
         self._images: list[tuple[NDArray[np.uint8], NDArray[np.float32]] | None] = [None] * len(requests)
         self.instances: list[NDArray[np.int32] | None] = [None] * len(requests)
         self._next = 0
@@ -101,9 +110,8 @@ class FrameChain:
             self._begin_next()
 
     def _begin_next(self) -> None:
-        i = self._next
-        req = self._requests[i]
-        self._pending[i] = self._renderer.begin(
+        req = self._requests[self._next]
+        self._in_flight = self._renderer.begin(
             req.pose, req.camera_height, req.pitch, req.intrinsics, req.min_depth, req.max_depth
         )
         self._next += 1
@@ -123,10 +131,9 @@ class FrameChain:
         """Read back the frame in flight, begin the next robot's, then apply the sensor noise (which
         overlaps with that rasterisation)."""
         robot = self._next - 1
-        pending = self._pending[robot]
-        assert pending is not None
-        frame = pending.result()
-        self._pending[robot] = None
+        assert self._in_flight is not None
+        frame = self._in_flight.result()
+        self._in_flight = None
         if self._next < len(self._requests):
             self._begin_next()
         rgb, depth = frame.rgb, frame.depth

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import functools
 import threading
 from typing import TYPE_CHECKING, Any
 
@@ -65,6 +66,7 @@ def _import_moderngl() -> Any:
     return moderngl
 
 
+@functools.cache
 def _gl_flush_function() -> Any:
     """``glFlush`` of the GL dispatch library (moderngl has no flush of its own), or None without one."""
     for name in ("libOpenGL.so.0", "libGL.so.1"):
@@ -73,18 +75,12 @@ def _gl_flush_function() -> Any:
     return None  # pragma: no cover - every Mesa installation has one of them
 
 
-_GL_FLUSH: Any = None
-_GL_FLUSH_LOADED = False
-
-
 def _flush() -> None:
     """Hand the draws issued so far to the rasteriser threads now (the current context's ``glFlush``),
     so that a frame rasterises while the caller works; without it they start at the read-back."""
-    global _GL_FLUSH, _GL_FLUSH_LOADED
-    if not _GL_FLUSH_LOADED:
-        _GL_FLUSH, _GL_FLUSH_LOADED = _gl_flush_function(), True
-    if _GL_FLUSH is not None:
-        _GL_FLUSH()
+    gl_flush = _gl_flush_function()
+    if gl_flush is not None:
+        gl_flush()
 
 
 def create_context() -> moderngl.Context:
